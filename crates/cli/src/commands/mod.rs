@@ -1,0 +1,9 @@
+//! One module per subcommand.
+
+pub mod bench;
+pub mod check;
+pub mod eval;
+pub mod export;
+pub mod infer;
+pub mod model;
+pub mod synth;

@@ -1,0 +1,10 @@
+//! `tcod synth` (not built yet).
+
+use std::process::ExitCode;
+
+#[derive(clap::Args)]
+pub struct Args {}
+
+pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
+    anyhow::bail!("`tcod synth` is not available in this build yet")
+}

@@ -1,0 +1,64 @@
+//! `tcod`: temporally consistent online depth estimation with point-based fusion.
+//!
+//! The binary is thin: each subcommand parses its arguments, calls one crate and reports.
+
+mod commands;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "tcod",
+    version,
+    about = "Temporally consistent online depth estimation using point-based fusion (CVPR 2023)",
+    long_about = "Temporally consistent online depth estimation using point-based fusion (CVPR 2023).\n\n\
+        tcod turns per-frame depth estimates of a video (stereo or monocular) into temporally \
+        consistent depth, online, by fusing them with a global point cloud through a temporal \
+        and a spatial fusion network. Conventions everywhere: OpenCV camera axes, 4x4 \
+        world-to-camera poses, z-depth in metres."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validate a native sequence and measure the reprojection error of its static scene.
+    Check(commands::check::Args),
+    /// Generate synthetic sequences with exact ground truth (ray-cast scenes).
+    Synth(commands::synth::Args),
+    /// Score depth predictions with the paper's temporal and spatial metrics.
+    Eval(commands::eval::Args),
+    /// Inspect, run and import the fusion networks.
+    #[command(subcommand)]
+    Model(commands::model::ModelCommand),
+    /// Run the online fusion over a sequence and write the fused depth.
+    Infer(commands::infer::Args),
+    /// Package trained checkpoints into an inference bundle.
+    Export(commands::export::Args),
+    /// Measure the speed of the hot paths.
+    #[command(subcommand)]
+    Bench(commands::bench::BenchCommand),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Check(args) => commands::check::run(args),
+        Command::Synth(args) => commands::synth::run(args),
+        Command::Eval(args) => commands::eval::run(args),
+        Command::Model(command) => commands::model::run(command),
+        Command::Infer(args) => commands::infer::run(args),
+        Command::Export(args) => commands::export::run(args),
+        Command::Bench(command) => commands::bench::run(command),
+    };
+    match result {
+        Ok(code) => code,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::from(1)
+        }
+    }
+}
