@@ -1,1 +1,7 @@
-//! placeholder
+//! The paper's evaluation (§4.4, SPEC §5): temporal metrics (OPW, SC, RTC, TCC, TCM), spatial
+//! metrics (RAE, RMS, RMS(log), δ1–3, SD(L1)), their masks, SSIM, per-frame alignment of
+//! monocular predictions, a classical dense optical flow, sequence-level reports and EPI pictures.
+
+pub mod masks;
+pub mod ssim;
+pub mod temporal;
