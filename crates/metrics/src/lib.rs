@@ -5,3 +5,5 @@
 pub mod masks;
 pub mod ssim;
 pub mod temporal;
+pub mod spatial;
+pub mod align;
