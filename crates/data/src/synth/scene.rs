@@ -49,9 +49,9 @@ impl Default for SceneConfig {
             room_height: (2.6, 3.6),
             room_depth: (6.0, 10.0),
             object_motion: MotionRange {
-                amplitude: Vector3::new(0.6, 0.3, 0.6),
-                omega: (0.04, 0.12),
-                spin_rate: 0.06,
+                amplitude: Vector3::new(0.8, 0.35, 0.8),
+                omega: (0.05, 0.15),
+                spin_rate: 0.08,
                 wobble: 0.3,
             },
             camera_motion: MotionRange {
