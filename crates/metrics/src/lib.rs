@@ -7,3 +7,4 @@ pub mod ssim;
 pub mod temporal;
 pub mod spatial;
 pub mod align;
+pub mod optical_flow;
