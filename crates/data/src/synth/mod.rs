@@ -6,6 +6,7 @@
 //! kind of depth a real stereo or monocular estimator produces, and [`generate`] writes whole
 //! native sequences (SPEC §4), in parallel and deterministically for a seed.
 
+pub mod estimator;
 pub mod render;
 pub mod rng;
 pub mod scene;
