@@ -8,3 +8,4 @@ pub mod temporal;
 pub mod spatial;
 pub mod align;
 pub mod optical_flow;
+pub mod evaluate;
