@@ -9,3 +9,4 @@ pub mod spatial;
 pub mod align;
 pub mod optical_flow;
 pub mod evaluate;
+pub mod epi;
