@@ -1,1 +1,9 @@
-//! placeholder
+//! Data for tcod: file formats, native sequences and their reprojection check, synthetic scenes.
+//! No burn here.
+
+pub mod error;
+pub mod formats;
+pub mod synth;
+
+pub use error::{DataError, DataResult};
+pub use formats::{read_depth, write_depth, DepthFormat};
