@@ -1,0 +1,207 @@
+//! The building blocks both networks share (SPEC §2): reflection-padded 3×3 convolutions, the
+//! per-network normalisation choice, the residual block of Θ's feature towers, and the fixed
+//! resampling operators (max-pool, bilinear ×2 and ×½).
+
+use burn::module::Module;
+use burn::nn::conv::{Conv2d, Conv2dConfig};
+use burn::nn::{BatchNorm, BatchNormConfig, GroupNorm, GroupNormConfig, PaddingConfig2d};
+use burn::tensor::activation::{leaky_relu, relu};
+use burn::tensor::module::{interpolate, max_pool2d};
+use burn::tensor::ops::{InterpolateMode, InterpolateOptions, MaxPoolOptions, PadMode};
+use burn::tensor::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+/// ε of every normalisation layer (PyTorch's default).
+pub const NORM_EPSILON: f64 = 1e-5;
+
+/// Negative slope of the LeakyReLUs in the residual blocks.
+pub const LEAKY_SLOPE: f64 = 0.2;
+
+/// How a U-Net normalises its activations. Both have one scale and one shift per channel, so
+/// the parameter count and the checkpoint layout are the same either way; the choice is stored
+/// next to the weights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NormKind {
+    /// Group norm with one group: statistics over C×H×W (what the release uses everywhere).
+    #[default]
+    Layer,
+    /// Statistics per channel over H×W (what the paper describes for Φ).
+    Instance,
+}
+
+impl NormKind {
+    /// The name used in manifests and safetensors metadata.
+    pub fn name(self) -> &'static str {
+        match self {
+            NormKind::Layer => "layer",
+            NormKind::Instance => "instance",
+        }
+    }
+
+    /// Parses the name written by [`NormKind::name`].
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "layer" => Some(NormKind::Layer),
+            "instance" => Some(NormKind::Instance),
+            _ => None,
+        }
+    }
+
+    /// The group count of the group norm that implements this normalisation.
+    fn groups(self, channels: usize) -> usize {
+        match self {
+            NormKind::Layer => 1,
+            NormKind::Instance => channels,
+        }
+    }
+}
+
+/// An affine normalisation of `channels` channels of the given kind.
+pub fn norm(kind: NormKind, channels: usize, device: &Device) -> GroupNorm {
+    GroupNormConfig::new(kind.groups(channels), channels)
+        .with_epsilon(NORM_EPSILON)
+        .init(device)
+}
+
+/// The convolution of an `rconv`: 3×3, with bias, no padding of its own.
+pub fn rconv(channels_in: usize, channels_out: usize, device: &Device) -> Conv2d {
+    Conv2dConfig::new([channels_in, channels_out], [3, 3])
+        .with_padding(PaddingConfig2d::Valid)
+        .init(device)
+}
+
+/// A `k×k` convolution with bias and zero padding `(k−1)/2` (sizes are kept).
+pub fn same_conv(
+    channels_in: usize,
+    channels_out: usize,
+    kernel: usize,
+    device: &Device,
+) -> Conv2d {
+    let pad = (kernel - 1) / 2;
+    Conv2dConfig::new([channels_in, channels_out], [kernel, kernel])
+        .with_padding(PaddingConfig2d::Explicit(pad, pad, pad, pad))
+        .init(device)
+}
+
+/// Runs an `rconv`: reflection padding by one pixel, then the unpadded 3×3 convolution.
+pub fn reflect_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    conv.forward(x.pad((1, 1, 1, 1), PadMode::Reflect))
+}
+
+/// Two normalised `rconv`s: `rconv(i→m), N, ReLU, rconv(m→o), N, act`, the unit every U-Net
+/// level is made of. `final_relu` false makes the last activation the identity.
+#[derive(Module, Debug)]
+pub struct ConvNormPair {
+    pub conv1: Conv2d,
+    pub norm1: GroupNorm,
+    pub conv2: Conv2d,
+    pub norm2: GroupNorm,
+    #[module(skip)]
+    pub final_relu: bool,
+}
+
+impl ConvNormPair {
+    /// `rconv(i→m), N(m), ReLU, rconv(m→o), N(o)` followed by ReLU when `final_relu`.
+    pub fn new(
+        channels: [usize; 3],
+        norm_kind: NormKind,
+        final_relu: bool,
+        device: &Device,
+    ) -> Self {
+        let [input, middle, output] = channels;
+        Self {
+            conv1: rconv(input, middle, device),
+            norm1: norm(norm_kind, middle, device),
+            conv2: rconv(middle, output, device),
+            norm2: norm(norm_kind, output, device),
+            final_relu,
+        }
+    }
+
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let x = relu(self.norm1.forward(reflect_conv(&self.conv1, x)));
+        let x = self.norm2.forward(reflect_conv(&self.conv2, x));
+        if self.final_relu {
+            relu(x)
+        } else {
+            x
+        }
+    }
+}
+
+/// Θ's residual block `R(i→o, k)`: `BN, LeakyReLU, conv3, BN, LeakyReLU, convk` plus a ReLU'd
+/// 1×1 skip. Batch norms use their running statistics unless training on an autodiff device.
+#[derive(Module, Debug)]
+pub struct ResBlock {
+    pub bn1: BatchNorm,
+    pub conv1: Conv2d,
+    pub bn2: BatchNorm,
+    pub conv2: Conv2d,
+    pub skip: Conv2d,
+}
+
+impl ResBlock {
+    pub fn new(channels_in: usize, channels_out: usize, kernel: usize, device: &Device) -> Self {
+        let batch_norm = |channels| {
+            BatchNormConfig::new(channels)
+                .with_epsilon(NORM_EPSILON)
+                .with_momentum(0.1)
+                .init(device)
+        };
+        Self {
+            bn1: batch_norm(channels_in),
+            conv1: same_conv(channels_in, channels_out, 3, device),
+            bn2: batch_norm(channels_out),
+            conv2: same_conv(channels_out, channels_out, kernel, device),
+            skip: same_conv(channels_in, channels_out, 1, device),
+        }
+    }
+
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let skip = relu(self.skip.forward(x.clone()));
+        let y = leaky_relu(self.bn1.forward(x), LEAKY_SLOPE);
+        let y = self.conv1.forward(y);
+        let y = leaky_relu(self.bn2.forward(y), LEAKY_SLOPE);
+        self.conv2.forward(y) + skip
+    }
+
+    /// Elements of the batch-norm running statistics: buffers, not parameters.
+    pub fn buffer_elements(&self) -> usize {
+        let [a] = self.bn1.gamma.shape().dims();
+        let [b] = self.bn2.gamma.shape().dims();
+        2 * (a + b)
+    }
+}
+
+/// `pool`: max-pool, kernel 3, stride 2, padding 1 (padding never wins the max).
+pub fn max_pool(x: Tensor<4>) -> Tensor<4> {
+    max_pool2d(
+        x,
+        MaxPoolOptions::new([3, 3])
+            .with_stride([2, 2])
+            .with_padding([1, 1]),
+    )
+}
+
+/// Bilinear resampling to `size` = `[height, width]`.
+pub fn resize_bilinear(x: Tensor<4>, size: [usize; 2], align_corners: bool) -> Tensor<4> {
+    interpolate(
+        x,
+        InterpolateOptions::new(InterpolateMode::Bilinear)
+            .with_align_corners(align_corners)
+            .with_output_size(size),
+    )
+}
+
+/// `up`: bilinear ×2.
+pub fn upsample2(x: Tensor<4>, align_corners: bool) -> Tensor<4> {
+    let [_, _, height, width] = x.dims();
+    resize_bilinear(x, [2 * height, 2 * width], align_corners)
+}
+
+/// `down`: bilinear ×½ with `align_corners=false` (for even sizes, the mean of each 2×2 block).
+pub fn downsample2(x: Tensor<4>) -> Tensor<4> {
+    let [_, _, height, width] = x.dims();
+    resize_bilinear(x, [height / 2, width / 2], false)
+}
