@@ -10,3 +10,4 @@ pub mod align;
 pub mod optical_flow;
 pub mod evaluate;
 pub mod epi;
+pub mod table;
