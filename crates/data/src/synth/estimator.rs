@@ -129,7 +129,13 @@ fn smooth_field(width: usize, height: usize, feature_pixels: f64, seed: u64) -> 
     let noise_seed = rng.next_u64();
     let feature = feature_pixels.max(1.0);
     let mut field: Vec<f64> = (0..width * height)
-        .map(|i| value_noise(noise_seed, ou + (i % width) as f64 / feature, ov + (i / width) as f64 / feature))
+        .map(|i| {
+            value_noise(
+                noise_seed,
+                ou + (i % width) as f64 / feature,
+                ov + (i / width) as f64 / feature,
+            )
+        })
         .collect();
     let rms = (field.iter().map(|v| v * v).sum::<f64>() / field.len().max(1) as f64).sqrt();
     if rms > 0.0 {
@@ -143,10 +149,18 @@ impl StereoModel {
         let (width, height) = ground_truth.size();
         let mut rng = SynthRng::stream(seed, "stereo", 0);
         let bled = self.bleed(ground_truth, rng.next_u64());
-        let smooth = smooth_field(width, height, self.low_frequency_scale * width as f64, rng.next_u64());
+        let smooth = smooth_field(
+            width,
+            height,
+            self.low_frequency_scale * width as f64,
+            rng.next_u64(),
+        );
         let holes = smooth_field(width, height, self.hole_size, rng.next_u64());
         let hole_threshold = upper_quantile(&holes, self.hole_fraction);
-        let (a, b) = (self.low_frequency_share.sqrt(), (1.0 - self.low_frequency_share).sqrt());
+        let (a, b) = (
+            self.low_frequency_share.sqrt(),
+            (1.0 - self.low_frequency_share).sqrt(),
+        );
         let data = bled
             .data()
             .iter()
@@ -212,17 +226,41 @@ impl MonoModel {
     pub fn simulate(&self, ground_truth: &DepthMap, seed: u64) -> DepthMap {
         let (width, height) = ground_truth.size();
         let mut rng = SynthRng::stream(seed, "mono", 0);
-        let valid: Vec<bool> = ground_truth.data().iter().map(|&z| is_valid_depth(z)).collect();
+        let valid: Vec<bool> = ground_truth
+            .data()
+            .iter()
+            .map(|&z| is_valid_depth(z))
+            .collect();
         let inverse: Vec<f64> = ground_truth
             .data()
             .iter()
-            .map(|&z| if is_valid_depth(z) { 1.0 / z as f64 } else { 0.0 })
+            .map(|&z| {
+                if is_valid_depth(z) {
+                    1.0 / z as f64
+                } else {
+                    0.0
+                }
+            })
             .collect();
-        let blurred = masked_gaussian_blur(&inverse, &valid, width, height, self.blur * width as f64);
-        let field = smooth_field(width, height, self.distortion_scale * width as f64, rng.next_u64());
-        let mut valid_inverse: Vec<f64> = blurred.iter().zip(&valid).filter(|(_, &v)| v).map(|(&i, _)| i).collect();
+        let blurred =
+            masked_gaussian_blur(&inverse, &valid, width, height, self.blur * width as f64);
+        let field = smooth_field(
+            width,
+            height,
+            self.distortion_scale * width as f64,
+            rng.next_u64(),
+        );
+        let mut valid_inverse: Vec<f64> = blurred
+            .iter()
+            .zip(&valid)
+            .filter(|(_, &v)| v)
+            .map(|(&i, _)| i)
+            .collect();
         valid_inverse.sort_by(|a, b| a.total_cmp(b));
-        let median = valid_inverse.get(valid_inverse.len() / 2).copied().unwrap_or(1.0);
+        let median = valid_inverse
+            .get(valid_inverse.len() / 2)
+            .copied()
+            .unwrap_or(1.0);
         let scale = rng.log_uniform(self.scale_range.0, self.scale_range.1);
         let shift = rng.uniform(-self.shift, self.shift) * median;
         let data = (0..width * height)
@@ -242,12 +280,20 @@ impl MonoModel {
 
 /// Separable Gaussian blur of `values` over the pixels where `valid` holds (normalised by the
 /// weight of the valid neighbours, so holes do not pull values to zero).
-fn masked_gaussian_blur(values: &[f64], valid: &[bool], width: usize, height: usize, sigma: f64) -> Vec<f64> {
+fn masked_gaussian_blur(
+    values: &[f64],
+    valid: &[bool],
+    width: usize,
+    height: usize,
+    sigma: f64,
+) -> Vec<f64> {
     if sigma < 0.3 {
         return values.to_vec();
     }
     let radius = (3.0 * sigma).ceil() as isize;
-    let kernel: Vec<f64> = (-radius..=radius).map(|k| (-(k * k) as f64 / (2.0 * sigma * sigma)).exp()).collect();
+    let kernel: Vec<f64> = (-radius..=radius)
+        .map(|k| (-(k * k) as f64 / (2.0 * sigma * sigma)).exp())
+        .collect();
     let weights: Vec<f64> = valid.iter().map(|&v| if v { 1.0 } else { 0.0 }).collect();
     let weighted: Vec<f64> = values.iter().zip(&weights).map(|(v, w)| v * w).collect();
     let pass = |data: &[f64], horizontal: bool| -> Vec<f64> {
@@ -259,7 +305,11 @@ fn masked_gaussian_blur(values: &[f64], valid: &[bool], width: usize, height: us
                     .enumerate()
                     .map(|(k, w)| {
                         let offset = k as isize - radius;
-                        let (sx, sy) = if horizontal { (x + offset, y) } else { (x, y + offset) };
+                        let (sx, sy) = if horizontal {
+                            (x + offset, y)
+                        } else {
+                            (x, y + offset)
+                        };
                         let sx = sx.clamp(0, width as isize - 1) as usize;
                         let sy = sy.clamp(0, height as isize - 1) as usize;
                         w * data[sy * width + sx]
@@ -287,7 +337,10 @@ mod tests {
     fn ground_truth(seed: u64, frame: usize) -> DepthMap {
         let camera = CameraModel::centred(96, 72, 0.8);
         let scene = Scene::random(seed, &SceneConfig::default(), camera.half_field_of_view());
-        let settings = RenderSettings { samples_per_axis: 1, ..Default::default() };
+        let settings = RenderSettings {
+            samples_per_axis: 1,
+            ..Default::default()
+        };
         render_frame(&scene, &camera, &settings, frame, 0.0, false).depth
     }
 
@@ -312,16 +365,25 @@ mod tests {
             let errors = relative_errors(&estimate, &truth);
             let median = errors[errors.len() / 2];
             let (low, high) = STEREO_MEDIAN_RELATIVE_ERROR_BAND;
-            assert!(low <= median && median <= high, "seed {seed}: median relative error {median}");
+            assert!(
+                low <= median && median <= high,
+                "seed {seed}: median relative error {median}"
+            );
             // Holes: about the configured fraction of pixels is invalid.
-            let holes = estimate.data().iter().filter(|&&d| d == 0.0).count() as f64 / estimate.pixel_count() as f64;
+            let holes = estimate.data().iter().filter(|&&d| d == 0.0).count() as f64
+                / estimate.pixel_count() as f64;
             assert!((0.005..0.03).contains(&holes), "hole fraction {holes}");
         }
         // σ = k·z²: on flat synthetic depth, the absolute error at 4 m is ~16× the one at 1 m.
         let spread = |z: f32| {
             let flat = Image::filled(96, 72, 1, z);
             let d = stereo.simulate(&flat, 9);
-            let errors: Vec<f64> = d.data().iter().filter(|v| **v > 0.0).map(|v| (*v - z).abs() as f64).collect();
+            let errors: Vec<f64> = d
+                .data()
+                .iter()
+                .filter(|v| **v > 0.0)
+                .map(|v| (*v - z).abs() as f64)
+                .collect();
             errors.iter().sum::<f64>() / errors.len() as f64
         };
         let ratio = spread(4.0) / spread(1.0);
@@ -346,14 +408,20 @@ mod tests {
                 .map(|((x, y), g)| ((x - y) / g).abs() as f64)
                 .collect();
             let mean = changes.iter().sum::<f64>() / changes.len() as f64;
-            assert!(mean > 0.005, "{name}: consecutive frames differ by only {mean}");
+            assert!(
+                mean > 0.005,
+                "{name}: consecutive frames differ by only {mean}"
+            );
         }
     }
 
     #[test]
     fn stereo_error_is_mostly_low_frequency() {
         let flat = Image::filled(96, 72, 1, 3.0f32);
-        let model = StereoModel { hole_fraction: 0.0, ..Default::default() };
+        let model = StereoModel {
+            hole_fraction: 0.0,
+            ..Default::default()
+        };
         let d = model.simulate(&flat, 4);
         let error = |x: usize, y: usize| (d.get(x, y, 0) - 3.0) as f64;
         // Correlation of horizontally neighbouring errors ≈ the low-frequency share (0.8).
@@ -365,16 +433,31 @@ mod tests {
             }
         }
         let correlation = cross / power;
-        assert!((0.6..0.9).contains(&correlation), "neighbour correlation {correlation}");
+        assert!(
+            (0.6..0.9).contains(&correlation),
+            "neighbour correlation {correlation}"
+        );
     }
 
     #[test]
     fn stereo_foreground_bleeds_over_the_background() {
         // A near square (1 m) on a far wall (4 m).
-        let truth = Image::from_fn(64, 64, 1, |x, y, _| if (20..40).contains(&x) && (20..40).contains(&y) { 1.0f32 } else { 4.0 });
-        let model = StereoModel { noise_k: 0.0, hole_fraction: 0.0, ..Default::default() };
+        let truth = Image::from_fn(64, 64, 1, |x, y, _| {
+            if (20..40).contains(&x) && (20..40).contains(&y) {
+                1.0f32
+            } else {
+                4.0
+            }
+        });
+        let model = StereoModel {
+            noise_k: 0.0,
+            hole_fraction: 0.0,
+            ..Default::default()
+        };
         let d = model.simulate(&truth, 3);
-        let near_outside = (0..64).flat_map(|y| (0..64).map(move |x| (x, y))).filter(|&(x, y)| truth.get(x, y, 0) == 4.0 && d.get(x, y, 0) == 1.0);
+        let near_outside = (0..64)
+            .flat_map(|y| (0..64).map(move |x| (x, y)))
+            .filter(|&(x, y)| truth.get(x, y, 0) == 4.0 && d.get(x, y, 0) == 1.0);
         let distances: Vec<usize> = near_outside
             .map(|(x, y)| {
                 let dx = if x < 20 { 20 - x } else { x.saturating_sub(39) };
@@ -394,18 +477,34 @@ mod tests {
         let mono = Estimator::preset("mono").unwrap();
         for seed in [10, 11, 12] {
             let d = mono.simulate(&truth, seed);
-            let pairs: Vec<(f64, f64)> = d.data().iter().zip(truth.data()).map(|(&d, &g)| (1.0 / d as f64, 1.0 / g as f64)).collect();
+            let pairs: Vec<(f64, f64)> = d
+                .data()
+                .iter()
+                .zip(truth.data())
+                .map(|(&d, &g)| (1.0 / d as f64, 1.0 / g as f64))
+                .collect();
             // Least-squares fit g⁻¹ ≈ s·d⁻¹ + b, then compare.
             let n = pairs.len() as f64;
-            let (sx, sy) = pairs.iter().fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
-            let (sxx, sxy) = pairs.iter().fold((0.0, 0.0), |(a, b), (x, y)| (a + x * x, b + x * y));
+            let (sx, sy) = pairs
+                .iter()
+                .fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
+            let (sxx, sxy) = pairs
+                .iter()
+                .fold((0.0, 0.0), |(a, b), (x, y)| (a + x * x, b + x * y));
             let s = (n * sxy - sx * sy) / (n * sxx - sx * sx);
             let b = (sy - s * sx) / n;
-            let aligned: Vec<f64> = pairs.iter().map(|(x, y)| ((1.0 / (s * x + b)) * y - 1.0).abs()).collect();
+            let aligned: Vec<f64> = pairs
+                .iter()
+                .map(|(x, y)| ((1.0 / (s * x + b)) * y - 1.0).abs())
+                .collect();
             let raw: Vec<f64> = pairs.iter().map(|(x, y)| (y / x - 1.0).abs()).collect();
             let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
             assert!(mean(&aligned) < 0.12, "aligned error {}", mean(&aligned));
-            assert!(mean(&aligned) > 0.005, "no residual distortion left: {}", mean(&aligned));
+            assert!(
+                mean(&aligned) > 0.005,
+                "no residual distortion left: {}",
+                mean(&aligned)
+            );
             assert!((s - 1.0).abs() > 1e-3, "scale {s}");
             assert!(mean(&raw) > mean(&aligned), "alignment does not help");
         }

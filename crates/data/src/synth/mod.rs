@@ -7,6 +7,7 @@
 //! native sequences (SPEC §4), in parallel and deterministically for a seed.
 
 pub mod estimator;
+pub mod generate;
 pub mod render;
 pub mod rng;
 pub mod scene;

@@ -30,7 +30,11 @@ impl CameraModel {
             cx: (width as f64 - 1.0) / 2.0,
             cy: (height as f64 - 1.0) / 2.0,
         };
-        Self { intrinsics, width, height }
+        Self {
+            intrinsics,
+            width,
+            height,
+        }
     }
 
     /// Half the field of view as tangents `(x, y)`: the image edge is at `x/z = ±tan.0`.
@@ -104,14 +108,16 @@ pub fn rig_pose(scene: &Scene, t: f64, baseline: f64) -> Pose {
     }
     let mut shift = Matrix4::identity();
     shift[(0, 3)] = -baseline;
-    Pose::from_world_to_camera(shift * left.world_to_camera()).expect("a translated rigid pose is rigid")
+    Pose::from_world_to_camera(shift * left.world_to_camera())
+        .expect("a translated rigid pose is rigid")
 }
 
 /// World-space direction of the ray through continuous pixel `(u, v)`, scaled so that its
 /// camera-space z is 1 (the ray parameter is then the z-depth).
 #[inline]
 fn ray_direction(camera: &CameraModel, pose: &Pose, u: f64, v: f64) -> Vector3<f64> {
-    pose.rotation().tr_mul(&camera.intrinsics.unproject(u, v, 1.0))
+    pose.rotation()
+        .tr_mul(&camera.intrinsics.unproject(u, v, 1.0))
 }
 
 /// A reproducible jitter in `[0, 1)²` for sample `s` of pixel `(x, y)`.
@@ -152,7 +158,11 @@ pub fn render_frame(
         .into_par_iter()
         .map(|y| {
             (0..width)
-                .map(|x| render_pixel(scene, camera, settings, &now, &next, &pose, &next_pose, x, y, with_flow))
+                .map(|x| {
+                    render_pixel(
+                        scene, camera, settings, &now, &next, &pose, &next_pose, x, y, with_flow,
+                    )
+                })
                 .collect()
         })
         .collect();
@@ -227,14 +237,25 @@ fn render_pixel(
     let dynamic = moved != now.world_point(hit.object, &hit.local);
     let (mut flow, mut status) = ([0.0f32; 2], FlowStatus::OutOfView);
     if with_flow {
-        if let Some((u, v, z)) = camera.intrinsics.project(&next_pose.world_to_camera_point(&moved)) {
+        if let Some((u, v, z)) = camera
+            .intrinsics
+            .project(&next_pose.world_to_camera_point(&moved))
+        {
             flow = [(u - x as f64) as f32, (v - y as f64) as f32];
-            let inside = u >= -0.5 && v >= -0.5 && u < camera.width as f64 - 0.5 && v < camera.height as f64 - 0.5;
+            let inside = u >= -0.5
+                && v >= -0.5
+                && u < camera.width as f64 - 0.5
+                && v < camera.height as f64 - 0.5;
             if inside {
                 let next_direction = ray_direction(camera, next_pose, u, v);
                 let first = next.cast(&next_pose.centre(), &next_direction);
-                let visible = first.is_some_and(|f| (f.hit.t - z).abs() <= settings.occlusion_tolerance * z);
-                status = if visible { FlowStatus::Visible } else { FlowStatus::Occluded };
+                let visible =
+                    first.is_some_and(|f| (f.hit.t - z).abs() <= settings.occlusion_tolerance * z);
+                status = if visible {
+                    FlowStatus::Visible
+                } else {
+                    FlowStatus::Occluded
+                };
             }
         }
     }
@@ -257,7 +278,10 @@ mod tests {
 
     fn small_scene(seed: u64) -> (Scene, CameraModel) {
         let camera = CameraModel::centred(96, 72, 0.8);
-        (Scene::random(seed, &SceneConfig::default(), camera.half_field_of_view()), camera)
+        (
+            Scene::random(seed, &SceneConfig::default(), camera.half_field_of_view()),
+            camera,
+        )
     }
 
     #[test]
@@ -278,15 +302,23 @@ mod tests {
                         && frame.dynamic.get(x, y, 0) == 0;
                     if usable {
                         for c in 0..3 {
-                            error += (warped.get(x, y, c) - frame.rgb.get(x, y, c) as f32 / 255.0).abs() as f64;
+                            error += (warped.get(x, y, c) - frame.rgb.get(x, y, c) as f32 / 255.0)
+                                .abs() as f64;
                         }
                         count += 1;
                     }
                 }
             }
             let mean = error / (3 * count) as f64;
-            assert!(count > camera.width * camera.height / 2, "seed {seed}: only {count} usable pixels");
-            assert!(mean < 3.0 / 255.0, "seed {seed}: mean warp error {:.2}/255", mean * 255.0);
+            assert!(
+                count > camera.width * camera.height / 2,
+                "seed {seed}: only {count} usable pixels"
+            );
+            assert!(
+                mean < 3.0 / 255.0,
+                "seed {seed}: mean warp error {:.2}/255",
+                mean * 255.0
+            );
         }
     }
 
@@ -304,7 +336,9 @@ mod tests {
             let (u, v, _) = project_world(&point.world, &camera.intrinsics, &next_pose).unwrap();
             let fx = flow.vectors.get(point.x, point.y, 0) as f64;
             let fy = flow.vectors.get(point.x, point.y, 1) as f64;
-            assert!((point.x as f64 + fx - u).abs() < 1e-2 && (point.y as f64 + fy - v).abs() < 1e-2);
+            assert!(
+                (point.x as f64 + fx - u).abs() < 1e-2 && (point.y as f64 + fy - v).abs() < 1e-2
+            );
             checked += 1;
         }
         assert!(checked > 96 * 72 / 2);
@@ -325,14 +359,20 @@ mod tests {
                 let tolerance = 1e-5 * (1.0 + point.world.norm());
                 let owners: Vec<usize> = (0..scene.objects.len())
                     .filter(|&i| {
-                        let local = now.placement(i).local_to_world.inverse_transform_point(&point.world.into());
+                        let local = now
+                            .placement(i)
+                            .local_to_world
+                            .inverse_transform_point(&point.world.into());
                         scene.objects[i].shape.signed_distance(&local.coords).abs() < tolerance
                     })
                     .collect();
                 let displacements: Vec<f64> = owners
                     .iter()
                     .map(|&i| {
-                        let local = now.placement(i).local_to_world.inverse_transform_point(&point.world.into());
+                        let local = now
+                            .placement(i)
+                            .local_to_world
+                            .inverse_transform_point(&point.world.into());
                         (next.world_point(i, &local.coords) - point.world).norm()
                     })
                     .collect();
@@ -342,10 +382,17 @@ mod tests {
                     continue;
                 }
                 let marked = frame.dynamic.get(point.x, point.y, 0) == 255;
-                assert_eq!(marked, moves[0], "seed {seed}, pixel ({}, {})", point.x, point.y);
+                assert_eq!(
+                    marked, moves[0],
+                    "seed {seed}, pixel ({}, {})",
+                    point.x, point.y
+                );
                 moving += moves[0] as usize;
             }
-            assert!(ambiguous < 20, "seed {seed}: {ambiguous} pixels on no single surface");
+            assert!(
+                ambiguous < 20,
+                "seed {seed}: {ambiguous} pixels on no single surface"
+            );
             assert!(moving > 20, "seed {seed}: only {moving} moving pixels");
         }
     }

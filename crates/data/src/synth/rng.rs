@@ -18,12 +18,16 @@ pub fn mix64(mut z: u64) -> u64 {
 
 /// A seed derived from a parent seed and a sequence of parts (indices, tags).
 pub fn derive_seed(parent: u64, parts: &[u64]) -> u64 {
-    parts.iter().fold(mix64(parent), |h, &p| mix64(h ^ mix64(p)))
+    parts
+        .iter()
+        .fold(mix64(parent), |h, &p| mix64(h ^ mix64(p)))
 }
 
 /// A stable 64-bit tag of a short string (FNV-1a), for naming seed streams.
 pub fn tag(name: &str) -> u64 {
-    name.bytes().fold(0xCBF2_9CE4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01B3))
+    name.bytes().fold(0xCBF2_9CE4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01B3)
+    })
 }
 
 /// The seeded generator used everywhere in `synth` (ChaCha8: portable, reproducible).
@@ -111,7 +115,12 @@ pub fn value_noise(seed: u64, u: f64, v: f64) -> f64 {
 pub fn fractal_noise(seed: u64, u: f64, v: f64, octaves: u32) -> f64 {
     let (mut sum, mut norm, mut amplitude, mut frequency) = (0.0, 0.0, 1.0, 1.0);
     for octave in 0..octaves {
-        sum += amplitude * value_noise(derive_seed(seed, &[octave as u64]), u * frequency, v * frequency);
+        sum += amplitude
+            * value_noise(
+                derive_seed(seed, &[octave as u64]),
+                u * frequency,
+                v * frequency,
+            );
         norm += amplitude;
         amplitude *= 0.5;
         frequency *= 2.0;
@@ -125,9 +134,14 @@ mod tests {
 
     #[test]
     fn streams_are_reproducible_and_distinct() {
-        let a: Vec<u64> = (0..4).map(|_| SynthRng::stream(7, "scene", 0).next_u64()).collect();
+        let a: Vec<u64> = (0..4)
+            .map(|_| SynthRng::stream(7, "scene", 0).next_u64())
+            .collect();
         assert!(a.windows(2).all(|w| w[0] == w[1]));
-        assert_ne!(SynthRng::stream(7, "scene", 0).next_u64(), SynthRng::stream(7, "scene", 1).next_u64());
+        assert_ne!(
+            SynthRng::stream(7, "scene", 0).next_u64(),
+            SynthRng::stream(7, "scene", 1).next_u64()
+        );
         assert_ne!(derive_seed(1, &[2, 3]), derive_seed(1, &[3, 2]));
     }
 
@@ -137,7 +151,10 @@ mod tests {
         let samples: Vec<f64> = (0..20000).map(|_| rng.normal()).collect();
         let mean = samples.iter().sum::<f64>() / samples.len() as f64;
         let var = samples.iter().map(|s| (s - mean).powi(2)).sum::<f64>() / samples.len() as f64;
-        assert!(mean.abs() < 0.03 && (var - 1.0).abs() < 0.05, "mean {mean} var {var}");
+        assert!(
+            mean.abs() < 0.03 && (var - 1.0).abs() < 0.05,
+            "mean {mean} var {var}"
+        );
     }
 
     #[test]

@@ -155,7 +155,11 @@ impl Scene {
                 1 => false,
                 _ => rng.chance(config.static_probability),
             };
-            let reach = if is_static { Vector3::zeros() } else { config.object_motion.amplitude };
+            let reach = if is_static {
+                Vector3::zeros()
+            } else {
+                config.object_motion.amplitude
+            };
             // Far enough from the camera's wandering eye that they never meet.
             let clearance = bound + reach.norm() + config.camera_motion.amplitude.norm() + 0.4;
             let depth = rng.uniform(clearance, clearance + 3.0);
@@ -167,7 +171,8 @@ impl Scene {
             let margin = (room_half - reach).map(|h| (h - bound - 0.05).max(0.0));
             let centre = Vector3::from_fn(|a, _| wanted[a].clamp(-margin[a], margin[a]));
             let motion = if is_static {
-                let orientation = UnitQuaternion::from_scaled_axis(rng.unit_vector() * rng.uniform(0.0, 3.0));
+                let orientation =
+                    UnitQuaternion::from_scaled_axis(rng.unit_vector() * rng.uniform(0.0, 3.0));
                 Trajectory::fixed(centre, orientation)
             } else {
                 Trajectory::random(&mut rng, centre, &config.object_motion)
@@ -181,9 +186,15 @@ impl Scene {
             let textures = if rng.chance(0.5) {
                 vec![shared]
             } else {
-                (0..faces).map(|_| Texture::random(&mut rng, bound * 2.0)).collect()
+                (0..faces)
+                    .map(|_| Texture::random(&mut rng, bound * 2.0))
+                    .collect()
             };
-            objects.push(SceneObject { shape, textures, motion });
+            objects.push(SceneObject {
+                shape,
+                textures,
+                motion,
+            });
         }
 
         let light = Vector3::new(rng.uniform(-0.5, 0.5), -1.0, rng.uniform(-0.7, 0.1)).normalize();
@@ -229,7 +240,9 @@ impl Scene {
         }
         let lighting = self.ambient + (1.0 - self.ambient) * normal.dot(&self.light).max(0.0);
         let texture = &object.textures[hit.hit.face as usize % object.textures.len()];
-        texture.albedo(surface.uv[0], surface.uv[1]).map(|c| c * lighting)
+        texture
+            .albedo(surface.uv[0], surface.uv[1])
+            .map(|c| c * lighting)
     }
 }
 
@@ -276,7 +289,10 @@ impl SceneState<'_> {
 
     /// Where a surface point (given in its object's local frame) is at this state's time.
     pub fn world_point(&self, object: usize, local: &Vector3<f64>) -> Vector3<f64> {
-        self.placements[object].local_to_world.transform_point(&(*local).into()).coords
+        self.placements[object]
+            .local_to_world
+            .transform_point(&(*local).into())
+            .coords
     }
 
     pub fn placement(&self, object: usize) -> &Placement {
@@ -287,7 +303,11 @@ impl SceneState<'_> {
 fn random_shape(rng: &mut SynthRng) -> Shape {
     match rng.int(0, 2) {
         0 => Shape::Box {
-            half: Vector3::new(rng.uniform(0.15, 0.5), rng.uniform(0.15, 0.5), rng.uniform(0.15, 0.5)),
+            half: Vector3::new(
+                rng.uniform(0.15, 0.5),
+                rng.uniform(0.15, 0.5),
+                rng.uniform(0.15, 0.5),
+            ),
         },
         1 => Shape::Sphere {
             radius: rng.uniform(0.2, 0.6),
@@ -311,12 +331,17 @@ mod tests {
             assert!((4..=12).contains(&count), "{count} objects");
             assert!(scene.objects[1..].iter().any(|o| o.motion.is_static()));
             assert!(scene.objects[1..].iter().any(|o| !o.motion.is_static()));
-            let Shape::Box { half } = scene.objects[0].shape else { panic!("room is a box") };
+            let Shape::Box { half } = scene.objects[0].shape else {
+                panic!("room is a box")
+            };
             for object in &scene.objects[1..] {
                 for k in 0..60 {
                     let p = object.motion.position(k as f64);
                     let r = object.shape.bounding_radius();
-                    assert!((0..3).all(|a| p[a].abs() + r <= half[a] + 1e-9), "object leaves the room");
+                    assert!(
+                        (0..3).all(|a| p[a].abs() + r <= half[a] + 1e-9),
+                        "object leaves the room"
+                    );
                     let eye = scene.camera.eye.position(k as f64);
                     assert!((p - eye).norm() > r + 0.3, "object meets the camera");
                 }

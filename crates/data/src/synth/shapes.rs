@@ -53,7 +53,10 @@ impl Shape {
         match self {
             Shape::Box { half } => half.norm(),
             Shape::Sphere { radius } => *radius,
-            Shape::Cylinder { radius, half_height } => radius.hypot(*half_height),
+            Shape::Cylinder {
+                radius,
+                half_height,
+            } => radius.hypot(*half_height),
         }
     }
 
@@ -67,7 +70,10 @@ impl Shape {
                 q.map(|v| v.max(0.0)).norm() + q.max().min(0.0)
             }
             Shape::Sphere { radius } => p.norm() - radius,
-            Shape::Cylinder { radius, half_height } => {
+            Shape::Cylinder {
+                radius,
+                half_height,
+            } => {
                 let (qr, qz) = (p.x.hypot(p.y) - radius, p.z.abs() - half_height);
                 qr.max(0.0).hypot(qz.max(0.0)) + qr.max(qz).min(0.0)
             }
@@ -79,11 +85,15 @@ impl Shape {
         match self {
             Shape::Box { half } => intersect_box(half, o, d, t_min),
             Shape::Sphere { radius } => {
-                let (near, far) = first_root_above(d.dot(d), 2.0 * o.dot(d), o.dot(o) - radius * radius, t_min)?;
+                let (near, far) =
+                    first_root_above(d.dot(d), 2.0 * o.dot(d), o.dot(o) - radius * radius, t_min)?;
                 let t = if near > t_min { near } else { far };
                 Some(Hit { t, face: 0 })
             }
-            Shape::Cylinder { radius, half_height } => intersect_cylinder(*radius, *half_height, o, d, t_min),
+            Shape::Cylinder {
+                radius,
+                half_height,
+            } => intersect_cylinder(*radius, *half_height, o, d, t_min),
         }
     }
 
@@ -104,21 +114,35 @@ impl Shape {
             }
             Shape::Sphere { radius } => SurfacePoint {
                 normal: p / *radius,
-                uv: [radius * p.y.atan2(p.x), radius * (p.z / radius).clamp(-1.0, 1.0).asin()],
+                uv: [
+                    radius * p.y.atan2(p.x),
+                    radius * (p.z / radius).clamp(-1.0, 1.0).asin(),
+                ],
             },
             Shape::Cylinder { radius, .. } => match face {
                 0 => SurfacePoint {
                     normal: Vector3::new(p.x / radius, p.y / radius, 0.0),
                     uv: [radius * p.y.atan2(p.x), p.z],
                 },
-                1 => SurfacePoint { normal: -Vector3::z(), uv: [p.x, p.y] },
-                _ => SurfacePoint { normal: Vector3::z(), uv: [p.x, p.y] },
+                1 => SurfacePoint {
+                    normal: -Vector3::z(),
+                    uv: [p.x, p.y],
+                },
+                _ => SurfacePoint {
+                    normal: Vector3::z(),
+                    uv: [p.x, p.y],
+                },
             },
         }
     }
 }
 
-fn intersect_box(half: &Vector3<f64>, o: &Vector3<f64>, d: &Vector3<f64>, t_min: f64) -> Option<Hit> {
+fn intersect_box(
+    half: &Vector3<f64>,
+    o: &Vector3<f64>,
+    d: &Vector3<f64>,
+    t_min: f64,
+) -> Option<Hit> {
     let (mut t_near, mut t_far) = (f64::NEG_INFINITY, f64::INFINITY);
     let (mut near_face, mut far_face) = (0u8, 0u8);
     for axis in 0..3 {
@@ -148,10 +172,26 @@ fn intersect_box(half: &Vector3<f64>, o: &Vector3<f64>, d: &Vector3<f64>, t_min:
     if t_near > t_far || t_far <= t_min {
         return None;
     }
-    Some(if t_near > t_min { Hit { t: t_near, face: near_face } } else { Hit { t: t_far, face: far_face } })
+    Some(if t_near > t_min {
+        Hit {
+            t: t_near,
+            face: near_face,
+        }
+    } else {
+        Hit {
+            t: t_far,
+            face: far_face,
+        }
+    })
 }
 
-fn intersect_cylinder(radius: f64, half_height: f64, o: &Vector3<f64>, d: &Vector3<f64>, t_min: f64) -> Option<Hit> {
+fn intersect_cylinder(
+    radius: f64,
+    half_height: f64,
+    o: &Vector3<f64>,
+    d: &Vector3<f64>,
+    t_min: f64,
+) -> Option<Hit> {
     let mut best: Option<Hit> = None;
     let mut consider = |t: f64, face: u8| {
         if t > t_min && best.is_none_or(|b| t < b.t) {
@@ -159,7 +199,12 @@ fn intersect_cylinder(radius: f64, half_height: f64, o: &Vector3<f64>, d: &Vecto
         }
     };
     let a = d.x * d.x + d.y * d.y;
-    if let Some((near, far)) = first_root_above(a, 2.0 * (o.x * d.x + o.y * d.y), o.x * o.x + o.y * o.y - radius * radius, t_min) {
+    if let Some((near, far)) = first_root_above(
+        a,
+        2.0 * (o.x * d.x + o.y * d.y),
+        o.x * o.x + o.y * o.y - radius * radius,
+        t_min,
+    ) {
         for t in [near, far] {
             if (o.z + t * d.z).abs() <= half_height {
                 consider(t, 0);
@@ -189,7 +234,10 @@ mod tests {
                 inside && (0..3).any(|a| (p[a].abs() - half[a]).abs() < 1e-9)
             }
             Shape::Sphere { radius } => (p.norm() - radius).abs() < 1e-9,
-            Shape::Cylinder { radius, half_height } => {
+            Shape::Cylinder {
+                radius,
+                half_height,
+            } => {
                 let r = p.x.hypot(p.y);
                 let side = (r - radius).abs() < 1e-9 && p.z.abs() <= half_height + 1e-9;
                 let cap = (p.z.abs() - half_height).abs() < 1e-9 && r <= radius + 1e-9;
@@ -201,9 +249,14 @@ mod tests {
     #[test]
     fn random_rays_hit_the_surface_and_nothing_closer() {
         let shapes = [
-            Shape::Box { half: Vector3::new(0.5, 0.3, 0.8) },
+            Shape::Box {
+                half: Vector3::new(0.5, 0.3, 0.8),
+            },
             Shape::Sphere { radius: 0.7 },
-            Shape::Cylinder { radius: 0.4, half_height: 0.6 },
+            Shape::Cylinder {
+                radius: 0.4,
+                half_height: 0.6,
+            },
         ];
         let mut rng = super::super::rng::SynthRng::new(1);
         for shape in &shapes {
@@ -212,21 +265,32 @@ mod tests {
                 let o = rng.unit_vector() * 3.0;
                 let target = rng.unit_vector() * 0.6;
                 let d = (target - o) * rng.uniform(0.3, 2.0);
-                let Some(hit) = shape.intersect(&o, &d, 1e-9) else { continue };
+                let Some(hit) = shape.intersect(&o, &d, 1e-9) else {
+                    continue;
+                };
                 hits += 1;
                 let p = o + d * hit.t;
                 assert!(on_surface(shape, &p), "{shape:?}: {p:?} not on the surface");
                 assert!(shape.signed_distance(&p).abs() < 1e-9);
-                assert!(shape.signed_distance(&(p * 0.9)) < 0.0 && shape.signed_distance(&(p * 1.1)) > 0.0);
+                assert!(
+                    shape.signed_distance(&(p * 0.9)) < 0.0
+                        && shape.signed_distance(&(p * 1.1)) > 0.0
+                );
                 // Marching along the ray before the hit never enters the shape.
                 for k in 1..50 {
                     let q = o + d * (hit.t * k as f64 / 50.0 - 1e-6);
                     let inside = match shape {
                         Shape::Box { half } => (0..3).all(|a| q[a].abs() < half[a] - 1e-6),
                         Shape::Sphere { radius } => q.norm() < radius - 1e-6,
-                        Shape::Cylinder { radius, half_height } => q.x.hypot(q.y) < radius - 1e-6 && q.z.abs() < half_height - 1e-6,
+                        Shape::Cylinder {
+                            radius,
+                            half_height,
+                        } => q.x.hypot(q.y) < radius - 1e-6 && q.z.abs() < half_height - 1e-6,
                     };
-                    assert!(!inside, "{shape:?}: the ray was inside before its first hit");
+                    assert!(
+                        !inside,
+                        "{shape:?}: the ray was inside before its first hit"
+                    );
                 }
                 let surface = shape.surface(&p, hit.face);
                 assert!((surface.normal.norm() - 1.0).abs() < 1e-9);
@@ -239,14 +303,28 @@ mod tests {
 
     #[test]
     fn a_ray_from_inside_a_box_hits_its_wall_with_z_as_parameter() {
-        let room = Shape::Box { half: Vector3::new(2.0, 1.5, 3.0) };
+        let room = Shape::Box {
+            half: Vector3::new(2.0, 1.5, 3.0),
+        };
         // Direction with z = 1: t is the z distance travelled.
-        let hit = room.intersect(&Vector3::new(0.0, 0.0, -1.0), &Vector3::new(0.1, 0.0, 1.0), 1e-9).unwrap();
+        let hit = room
+            .intersect(
+                &Vector3::new(0.0, 0.0, -1.0),
+                &Vector3::new(0.1, 0.0, 1.0),
+                1e-9,
+            )
+            .unwrap();
         assert!((hit.t - 4.0).abs() < 1e-12);
         assert_eq!(hit.face, 5);
         let surface = room.surface(&Vector3::new(0.4, 0.2, 3.0), hit.face);
         assert_eq!(surface.normal, Vector3::z());
         assert_eq!(surface.uv, [0.4, 0.2]);
-        assert!(room.intersect(&Vector3::new(0.0, 5.0, 0.0), &Vector3::new(1.0, 0.0, 0.0), 1e-9).is_none());
+        assert!(room
+            .intersect(
+                &Vector3::new(0.0, 5.0, 0.0),
+                &Vector3::new(1.0, 0.0, 0.0),
+                1e-9
+            )
+            .is_none());
     }
 }

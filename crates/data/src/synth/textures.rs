@@ -45,7 +45,14 @@ fn soft_square(phase: f64) -> f64 {
 }
 
 impl Texture {
-    pub fn new(pattern: Pattern, colour_a: Rgb, colour_b: Rgb, offset: [f64; 2], detail: f64, detail_seed: u64) -> Self {
+    pub fn new(
+        pattern: Pattern,
+        colour_a: Rgb,
+        colour_b: Rgb,
+        offset: [f64; 2],
+        detail: f64,
+        detail_seed: u64,
+    ) -> Self {
         Self {
             pattern,
             colour_a,
@@ -60,7 +67,9 @@ impl Texture {
     /// extent of the surface in metres, so patterns repeat a few times across it.
     pub fn random(rng: &mut SynthRng, size: f64) -> Self {
         let pattern = match rng.int(0, 3) {
-            0 => Pattern::Checker { cell: size * rng.uniform(0.12, 0.3) },
+            0 => Pattern::Checker {
+                cell: size * rng.uniform(0.12, 0.3),
+            },
             1 => Pattern::Stripes {
                 period: size * rng.uniform(0.15, 0.4),
                 angle: rng.uniform(0.0, std::f64::consts::PI),
@@ -78,8 +87,16 @@ impl Texture {
         let colour_a = random_colour(rng);
         let mut colour_b = random_colour(rng);
         // Keep enough contrast for the pattern to be visible (and for matching to work).
-        if luminance(&colour_a) - luminance(&colour_b) < 0.15 && luminance(&colour_b) - luminance(&colour_a) < 0.15 {
-            colour_b = colour_b.map(|c| if luminance(&colour_a) > 0.5 { c * 0.35 } else { 0.35 + 0.65 * c });
+        if luminance(&colour_a) - luminance(&colour_b) < 0.15
+            && luminance(&colour_b) - luminance(&colour_a) < 0.15
+        {
+            colour_b = colour_b.map(|c| {
+                if luminance(&colour_a) > 0.5 {
+                    c * 0.35
+                } else {
+                    0.35 + 0.65 * c
+                }
+            });
         }
         let offset = [rng.uniform(0.0, 10.0), rng.uniform(0.0, 10.0)];
         Self::new(pattern, colour_a, colour_b, offset, 0.15, rng.next_u64())
@@ -90,14 +107,18 @@ impl Texture {
         let (u, v) = (u + self.offset[0], v + self.offset[1]);
         let pi = std::f64::consts::PI;
         let mix = match &self.pattern {
-            Pattern::Checker { cell } => 0.5 + 0.5 * soft_square(pi * u / cell) * soft_square(pi * v / cell),
+            Pattern::Checker { cell } => {
+                0.5 + 0.5 * soft_square(pi * u / cell) * soft_square(pi * v / cell)
+            }
             Pattern::Stripes { period, angle } => {
                 let t = u * angle.cos() + v * angle.sin();
                 0.5 + 0.5 * soft_square(2.0 * pi * t / period)
             }
-            Pattern::Noise { scale, octaves, seed } => {
-                (0.5 + 0.8 * fractal_noise(*seed, u / scale, v / scale, *octaves)).clamp(0.0, 1.0)
-            }
+            Pattern::Noise {
+                scale,
+                octaves,
+                seed,
+            } => (0.5 + 0.8 * fractal_noise(*seed, u / scale, v / scale, *octaves)).clamp(0.0, 1.0),
             Pattern::Gradient { period, angle } => {
                 let t = (u * angle.cos() + v * angle.sin()) / period;
                 1.0 - 2.0 * (t - (t + 0.5).floor()).abs()
@@ -105,11 +126,14 @@ impl Texture {
         };
         let detail = if self.detail > 0.0 {
             let scale = self.feature_size() * 0.25;
-            1.0 + self.detail * fractal_noise(derive_seed(self.detail_seed, &[1]), u / scale, v / scale, 2)
+            1.0 + self.detail
+                * fractal_noise(derive_seed(self.detail_seed, &[1]), u / scale, v / scale, 2)
         } else {
             1.0
         };
-        std::array::from_fn(|c| ((self.colour_a[c] * (1.0 - mix) + self.colour_b[c] * mix) * detail).clamp(0.0, 1.0))
+        std::array::from_fn(|c| {
+            ((self.colour_a[c] * (1.0 - mix) + self.colour_b[c] * mix) * detail).clamp(0.0, 1.0)
+        })
     }
 
     /// The pattern's characteristic length in metres.
@@ -152,7 +176,14 @@ mod tests {
 
     #[test]
     fn checker_alternates_between_cells() {
-        let texture = Texture::new(Pattern::Checker { cell: 1.0 }, [0.0; 3], [1.0; 3], [0.0, 0.0], 0.0, 0);
+        let texture = Texture::new(
+            Pattern::Checker { cell: 1.0 },
+            [0.0; 3],
+            [1.0; 3],
+            [0.0, 0.0],
+            0.0,
+            0,
+        );
         // Cell centres: (0.5, 0.5) is "b" (both sines positive), (1.5, 0.5) is "a".
         assert!((texture.albedo(0.5, 0.5)[0] - 1.0).abs() < 1e-12);
         assert!(texture.albedo(1.5, 0.5)[0].abs() < 1e-12);
@@ -170,7 +201,8 @@ mod tests {
                 .map(|k| luminance(&texture.albedo((k % 20) as f64 * 0.1, (k / 20) as f64 * 0.1)))
                 .collect();
             assert!(samples.iter().all(|s| (0.0..=1.0).contains(s)));
-            let spread = samples.iter().cloned().fold(f64::MIN, f64::max) - samples.iter().cloned().fold(f64::MAX, f64::min);
+            let spread = samples.iter().cloned().fold(f64::MIN, f64::max)
+                - samples.iter().cloned().fold(f64::MAX, f64::min);
             assert!(spread > 0.05, "{texture:?} has spread {spread}");
         }
     }

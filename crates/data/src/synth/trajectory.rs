@@ -67,7 +67,9 @@ impl Trajectory {
                 phase: rng.uniform(0.0, std::f64::consts::TAU),
             })
             .collect();
-        let orientation = UnitQuaternion::from_scaled_axis(rng.unit_vector() * rng.uniform(0.0, std::f64::consts::PI));
+        let orientation = UnitQuaternion::from_scaled_axis(
+            rng.unit_vector() * rng.uniform(0.0, std::f64::consts::PI),
+        );
         Self {
             centre,
             terms,
@@ -83,13 +85,15 @@ impl Trajectory {
     }
 
     pub fn is_static(&self) -> bool {
-        self.terms.iter().all(|t| t.amplitude == Vector3::zeros()) && self.spin_rate == 0.0 && self.wobble[0] == 0.0
+        self.terms.iter().all(|t| t.amplitude == Vector3::zeros())
+            && self.spin_rate == 0.0
+            && self.wobble[0] == 0.0
     }
 
     pub fn position(&self, t: f64) -> Vector3<f64> {
-        self.terms
-            .iter()
-            .fold(self.centre, |p, term| p + term.amplitude * (term.omega * t + term.phase).sin())
+        self.terms.iter().fold(self.centre, |p, term| {
+            p + term.amplitude * (term.omega * t + term.phase).sin()
+        })
     }
 
     pub fn rotation(&self, t: f64) -> UnitQuaternion<f64> {
@@ -143,7 +147,9 @@ mod tests {
             // Speed ≤ Σ A·ω ≤ amplitude·ω_max per axis.
             let step = (trajectory.position(t + 1.0) - trajectory.position(t)).norm();
             assert!(step <= range.amplitude.norm() * 0.1 + 1e-12, "step {step}");
-            let turn = trajectory.rotation(t).angle_to(&trajectory.rotation(t + 1.0));
+            let turn = trajectory
+                .rotation(t)
+                .angle_to(&trajectory.rotation(t + 1.0));
             assert!(turn <= 0.05 + 0.2 * 0.1 + 1e-9, "turn {turn}");
         }
         let fixed = Trajectory::fixed(centre, UnitQuaternion::identity());

@@ -1,0 +1,259 @@
+//! Whole synthetic data sets: presets, seeds and the writing of native sequences.
+//!
+//! Each sequence is one random [`Scene`] seen by the left camera (and, with `stereo`, by a right
+//! camera [`STEREO_BASELINE`] metres to its right, written as a second sequence folder
+//! `<name>_right/` with its own poses, flow and mask). A sequence folder holds (SPEC §4):
+//! `rgb/` (8-bit), `depth/` (the simulated estimate), `gt/` (exact z-depth), `flow/` (forward
+//! flow t→t+1 for every frame but the last; pixels whose point is occluded or leaves the view in
+//! frame t+1 hold [`UNKNOWN_FLOW`]) and `dynamic/` (255 where the pixel's 3-D point moves
+//! between t and t+1).
+//!
+//! Determinism: the scene of sequence `i` depends only on `(preset, seed, i)`
+//! ([`sequence_seed`]), the estimate of a frame only on that seed, the camera and the frame
+//! index, and rendering is per pixel, so the files are identical for the same options whatever
+//! the number of threads.
+
+use super::estimator::Estimator;
+use super::render::{render_frame, CameraModel, Flow, FlowStatus, RenderSettings, RenderedFrame};
+use super::rng::{derive_seed, tag};
+use super::scene::{Scene, SceneConfig};
+use tcod_geometry::{DepthMap, Image};
+
+/// Distance between the left and the right camera of `--stereo`, metres (along the left
+/// camera's x axis). Like Sintel's.
+pub const STEREO_BASELINE: f64 = 0.1;
+
+/// What `.flo` files hold where the flow is not defined (occluded or out of view in frame t+1):
+/// Middlebury's "unknown flow" value (its readers treat |u| or |v| above 1e9 as unknown; the
+/// metrics also drop flow above 250 px).
+pub const UNKNOWN_FLOW: f32 = 1e10;
+
+/// Horizontal focal length as a fraction of the image width (a 64° horizontal field of view).
+pub const FOCAL_FACTOR: f64 = 0.8;
+
+/// A named set of defaults and its own seed space.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Preset {
+    /// A few small sequences for a first run: 4 × 24 frames at 160×128.
+    Quickstart,
+    /// Training data: 48 × 32 frames at 320×256.
+    Train,
+    /// Evaluation data: 8 × 48 frames at 320×256, scenes disjoint from `train`'s.
+    Eval,
+}
+
+/// Sizes a preset stands for (explicit options override each).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PresetDefaults {
+    pub sequences: usize,
+    pub frames: usize,
+    pub width: usize,
+    pub height: usize,
+}
+
+impl Preset {
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "quickstart" => Some(Self::Quickstart),
+            "train" => Some(Self::Train),
+            "eval" => Some(Self::Eval),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Quickstart => "quickstart",
+            Self::Train => "train",
+            Self::Eval => "eval",
+        }
+    }
+
+    pub fn defaults(self) -> PresetDefaults {
+        let (sequences, frames, width, height) = match self {
+            Self::Quickstart => (4, 24, 160, 128),
+            Self::Train => (48, 32, 320, 256),
+            Self::Eval => (8, 48, 320, 256),
+        };
+        PresetDefaults {
+            sequences,
+            frames,
+            width,
+            height,
+        }
+    }
+
+    /// The top two bits of every sequence seed of this preset: the presets' seed spaces are
+    /// disjoint by construction, so `train` and `eval` never share a scene.
+    fn seed_space(self) -> u64 {
+        match self {
+            Self::Quickstart => 0,
+            Self::Train => 1,
+            Self::Eval => 2,
+        }
+    }
+}
+
+/// The seed of sequence `index` of `preset` for the user's `seed`.
+pub fn sequence_seed(preset: Preset, seed: u64, index: usize) -> u64 {
+    let hash = derive_seed(seed, &[tag("sequence"), index as u64]);
+    (preset.seed_space() << 62) | (hash >> 2)
+}
+
+/// Folder name of sequence `index` (and of its right camera).
+pub fn sequence_name(preset: Preset, index: usize, right: bool) -> String {
+    let suffix = if right { "_right" } else { "" };
+    format!("{}_{index:04}{suffix}", preset.name())
+}
+
+/// Frame file stem of frame `index`.
+pub fn frame_name(index: usize) -> String {
+    format!("{index:06}")
+}
+
+/// Everything that decides a generated data set.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SynthOptions {
+    pub preset: Preset,
+    pub sequences: usize,
+    pub frames: usize,
+    pub width: usize,
+    pub height: usize,
+    pub seed: u64,
+    pub estimator: Estimator,
+    /// Also render the right camera of a stereo rig.
+    pub stereo: bool,
+    pub render: RenderSettings,
+    pub scene: SceneConfig,
+}
+
+impl SynthOptions {
+    /// The preset's defaults with the `stereo` estimator, seed 0, left camera only.
+    pub fn from_preset(preset: Preset) -> Self {
+        let d = preset.defaults();
+        Self {
+            preset,
+            sequences: d.sequences,
+            frames: d.frames,
+            width: d.width,
+            height: d.height,
+            seed: 0,
+            estimator: Estimator::preset("stereo").expect("a known preset"),
+            stereo: false,
+            render: RenderSettings::default(),
+            scene: SceneConfig::default(),
+        }
+    }
+
+    pub fn camera(&self) -> CameraModel {
+        CameraModel::centred(self.width, self.height, FOCAL_FACTOR)
+    }
+}
+
+/// One camera of one sequence, ready to render.
+#[derive(Clone, Debug)]
+pub struct SequencePlan {
+    pub name: String,
+    pub seed: u64,
+    pub scene: Scene,
+    pub camera: CameraModel,
+    /// 0 for the left camera, [`STEREO_BASELINE`] for the right one.
+    pub baseline: f64,
+}
+
+/// The sequences `options` describe, left camera first, then (with `stereo`) the right one.
+pub fn plan_sequences(options: &SynthOptions) -> Vec<SequencePlan> {
+    let camera = options.camera();
+    (0..options.sequences)
+        .flat_map(|index| {
+            let seed = sequence_seed(options.preset, options.seed, index);
+            let scene = Scene::random(seed, &options.scene, camera.half_field_of_view());
+            let mut plans = vec![SequencePlan {
+                name: sequence_name(options.preset, index, false),
+                seed,
+                scene: scene.clone(),
+                camera,
+                baseline: 0.0,
+            }];
+            if options.stereo {
+                plans.push(SequencePlan {
+                    name: sequence_name(options.preset, index, true),
+                    seed,
+                    scene,
+                    camera,
+                    baseline: STEREO_BASELINE,
+                });
+            }
+            plans
+        })
+        .collect()
+}
+
+/// One rendered frame with its simulated estimate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SynthFrame {
+    pub name: String,
+    pub render: RenderedFrame,
+    /// The simulated estimator's depth (what goes to `depth/`).
+    pub estimate: DepthMap,
+}
+
+/// Renders frame `index` of `plan` and simulates its estimate (flow for all but the last).
+pub fn synthesize_frame(plan: &SequencePlan, options: &SynthOptions, index: usize) -> SynthFrame {
+    let with_flow = index + 1 < options.frames;
+    let render = render_frame(
+        &plan.scene,
+        &plan.camera,
+        &options.render,
+        index,
+        plan.baseline,
+        with_flow,
+    );
+    let camera_index = if plan.baseline == 0.0 { 0 } else { 1 };
+    let estimate_seed = derive_seed(plan.seed, &[tag("estimate"), camera_index, index as u64]);
+    let estimate = options.estimator.simulate(&render.depth, estimate_seed);
+    SynthFrame {
+        name: frame_name(index),
+        render,
+        estimate,
+    }
+}
+
+/// The flow as written to `.flo`: [`UNKNOWN_FLOW`] wherever the status is not visible.
+pub fn flow_for_file(flow: &Flow) -> Image<f32> {
+    let mut vectors = flow.vectors.clone();
+    let (width, height) = vectors.size();
+    for y in 0..height {
+        for x in 0..width {
+            if flow.status.get(x, y, 0) != FlowStatus::Visible as u8 {
+                vectors
+                    .pixel_mut(x, y)
+                    .copy_from_slice(&[UNKNOWN_FLOW, UNKNOWN_FLOW]);
+            }
+        }
+    }
+    vectors
+}
+
+#[cfg(test)]
+mod timing_tmp {
+    use super::*;
+    use rayon::prelude::*;
+    #[test]
+    #[ignore]
+    fn time_quickstart() {
+        let options = SynthOptions::from_preset(Preset::Quickstart);
+        let start = std::time::Instant::now();
+        let plans = plan_sequences(&options);
+        let n: usize = plans
+            .iter()
+            .map(|p| {
+                (0..options.frames)
+                    .into_par_iter()
+                    .map(|i| synthesize_frame(p, &options, i).estimate.pixel_count())
+                    .sum::<usize>()
+            })
+            .sum();
+        eprintln!("quickstart in memory: {:?} ({n})", start.elapsed());
+    }
+}
