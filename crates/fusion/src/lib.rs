@@ -11,8 +11,8 @@ pub mod config;
 pub mod doubles;
 pub mod error;
 pub mod fuser;
+mod nets_adapter;
 pub mod networks;
-// mod nets_adapter; (enabled once tcod_nets exposes the networks)
 pub mod point_cloud;
 pub mod prior;
 pub mod update;
