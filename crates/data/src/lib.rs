@@ -3,7 +3,9 @@
 
 pub mod error;
 pub mod formats;
+pub mod sequence;
 pub mod synth;
 
 pub use error::{DataError, DataResult};
 pub use formats::{read_depth, write_depth, DepthFormat};
+pub use sequence::{FrameData, Sequence, SequenceMeta, SequenceWriter};

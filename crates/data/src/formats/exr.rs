@@ -14,7 +14,7 @@
 use super::io::read_bytes;
 use crate::error::DataError;
 use ::exr::prelude::{
-    f16, AnyChannel, AnyChannels, Encoding, Error as ExrError, FlatSamples, Image, Layer,
+    AnyChannel, AnyChannels, Encoding, Error as ExrError, FlatSamples, Image, Layer,
     LayerAttributes, ReadChannels, ReadLayers, SmallVec, WritableImage,
 };
 use std::path::Path;
@@ -190,6 +190,7 @@ mod tests {
     fn reads_an_f16_channel_named_y() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("y.exr");
+        use ::exr::prelude::f16;
         let values: Vec<f16> = (0..12).map(|i| f16::from_f32(i as f32 * 0.5)).collect();
         let layer = Layer::new(
             (4, 3),
