@@ -102,8 +102,14 @@ pub enum EvalError {
     NoValidPixels,
     #[error("no frame pair has a pixel that passes the {metric} mask")]
     EmptyMask { metric: &'static str },
+    #[error("{}: the sequence has no ground truth (gt/) to score against", .0.display())]
+    NoGroundTruth(std::path::PathBuf),
+    #[error("{}: no prediction for frame {frame} (expected {frame}.exr, {frame}.npy or {frame}.png)", .dir.display())]
+    MissingPrediction { dir: std::path::PathBuf, frame: String },
+    #[error("{}: several predictions for frame {frame} ({found}); keep one format", .dir.display())]
+    AmbiguousPrediction { dir: std::path::PathBuf, frame: String, found: String },
     #[error(transparent)]
-    Input(Box<dyn std::error::Error + Send + Sync>),
+    Data(#[from] tcod_data::DataError),
 }
 
 /// The scores of one prediction of one sequence (JSON keys as in the paper's tables).

@@ -11,3 +11,4 @@ pub mod optical_flow;
 pub mod evaluate;
 pub mod epi;
 pub mod table;
+pub mod source;
