@@ -97,7 +97,11 @@ impl Intrinsics {
         if p.z <= 0.0 || !p.z.is_finite() {
             return None;
         }
-        Some((self.fx * p.x / p.z + self.cx, self.fy * p.y / p.z + self.cy, p.z))
+        Some((
+            self.fx * p.x / p.z + self.cx,
+            self.fy * p.y / p.z + self.cy,
+            p.z,
+        ))
     }
 }
 
@@ -259,12 +263,16 @@ pub fn opengl_to_opencv_axes() -> Matrix4<f64> {
 }
 
 /// A camera-to-world matrix in OpenGL/Blender camera axes → our pose.
-pub fn pose_from_opengl_camera_to_world(camera_to_world_gl: Matrix4<f64>) -> Result<Pose, CameraError> {
+pub fn pose_from_opengl_camera_to_world(
+    camera_to_world_gl: Matrix4<f64>,
+) -> Result<Pose, CameraError> {
     Pose::from_camera_to_world(camera_to_world_gl * opengl_to_opencv_axes())
 }
 
 /// A world-to-camera matrix in OpenGL/Blender camera axes → our pose.
-pub fn pose_from_opengl_world_to_camera(world_to_camera_gl: Matrix4<f64>) -> Result<Pose, CameraError> {
+pub fn pose_from_opengl_world_to_camera(
+    world_to_camera_gl: Matrix4<f64>,
+) -> Result<Pose, CameraError> {
     Pose::from_world_to_camera(opengl_to_opencv_axes() * world_to_camera_gl)
 }
 
@@ -289,7 +297,12 @@ mod tests {
         let back = pose.camera_to_world_point(&pose.world_to_camera_point(&p));
         assert!((back - p).norm() < 1e-12);
         let again = Pose::from_camera_to_world(*pose.camera_to_world()).unwrap();
-        assert!((again.world_to_camera() - pose.world_to_camera()).abs().max() < 1e-12);
+        assert!(
+            (again.world_to_camera() - pose.world_to_camera())
+                .abs()
+                .max()
+                < 1e-12
+        );
         let rows = Pose::from_row_major(&pose.to_row_major()).unwrap();
         assert_eq!(rows, pose);
     }
@@ -299,28 +312,44 @@ mod tests {
         let pose = some_pose();
         let gl = pose_to_opengl_camera_to_world(&pose);
         let back = pose_from_opengl_camera_to_world(gl).unwrap();
-        assert!((back.world_to_camera() - pose.world_to_camera()).abs().max() < 1e-12);
+        assert!(
+            (back.world_to_camera() - pose.world_to_camera())
+                .abs()
+                .max()
+                < 1e-12
+        );
         // A point in front of an OpenGL camera has negative z there and positive z for us.
         let ahead_gl = gl * nalgebra::Vector4::new(0.0, 0.0, -2.0, 1.0);
         let cam = pose.world_to_camera_point(&ahead_gl.xyz());
         assert!((cam - Vector3::new(0.0, 0.0, 2.0)).norm() < 1e-12);
         let w2c_gl = gl.try_inverse().unwrap();
         let from_w2c = pose_from_opengl_world_to_camera(w2c_gl).unwrap();
-        assert!((from_w2c.world_to_camera() - pose.world_to_camera()).abs().max() < 1e-12);
+        assert!(
+            (from_w2c.world_to_camera() - pose.world_to_camera())
+                .abs()
+                .max()
+                < 1e-12
+        );
     }
 
     #[test]
     fn bad_poses_are_rejected() {
         let mut m = *some_pose().world_to_camera();
         m[(0, 0)] = f64::NAN;
-        assert_eq!(Pose::from_world_to_camera(m), Err(CameraError::NonFinitePose));
+        assert_eq!(
+            Pose::from_world_to_camera(m),
+            Err(CameraError::NonFinitePose)
+        );
         assert_eq!(
             Pose::from_world_to_camera(Matrix4::zeros()),
             Err(CameraError::NotAffine([0.0, 0.0, 0.0, 0.0]))
         );
         let mut scaled = Matrix4::identity() * 2.0;
         scaled[(3, 3)] = 1.0;
-        assert!(matches!(Pose::from_world_to_camera(scaled), Err(CameraError::NotRigid(_))));
+        assert!(matches!(
+            Pose::from_world_to_camera(scaled),
+            Err(CameraError::NotRigid(_))
+        ));
     }
 
     #[test]
@@ -336,7 +365,15 @@ mod tests {
     fn rescaling_keeps_pixel_edges() {
         let k = Intrinsics::new(100.0, 100.0, 63.5, 31.5).unwrap();
         let half = k.rescaled((128, 64), (64, 32));
-        assert_eq!(half, Intrinsics { fx: 50.0, fy: 50.0, cx: 31.5, cy: 15.5 });
+        assert_eq!(
+            half,
+            Intrinsics {
+                fx: 50.0,
+                fy: 50.0,
+                cx: 31.5,
+                cy: 15.5
+            }
+        );
         assert!(Intrinsics::new(0.0, 1.0, 0.0, 0.0).is_err());
     }
 

@@ -18,7 +18,9 @@ pub type DepthMap = Image<f32>;
 /// Errors from building an image out of raw parts.
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
 pub enum ImageError {
-    #[error("image buffer holds {actual} samples but {width}x{height}x{channels} needs {expected}")]
+    #[error(
+        "image buffer holds {actual} samples but {width}x{height}x{channels} needs {expected}"
+    )]
     SizeMismatch {
         width: usize,
         height: usize,
@@ -182,12 +184,22 @@ impl<T: Copy> Image<T> {
 
     /// Channel `c` alone, as a one-channel image.
     pub fn channel(&self, c: usize) -> Image<T> {
-        assert!(c < self.channels, "channel {c} of a {}-channel image", self.channels);
+        assert!(
+            c < self.channels,
+            "channel {c} of a {}-channel image",
+            self.channels
+        );
         Image {
             width: self.width,
             height: self.height,
             channels: 1,
-            data: self.data.iter().skip(c).step_by(self.channels).copied().collect(),
+            data: self
+                .data
+                .iter()
+                .skip(c)
+                .step_by(self.channels)
+                .copied()
+                .collect(),
         }
     }
 }
@@ -207,7 +219,10 @@ mod tests {
         let image = Image::from_fn(3, 2, 2, |x, y, c| (100 * y + 10 * x + c) as f32);
         assert_eq!(image.get(2, 1, 1), 121.0);
         assert_eq!(image.pixel(1, 1), &[110.0, 111.0]);
-        assert_eq!(image.channel(1).data(), &[1.0, 11.0, 21.0, 101.0, 111.0, 121.0]);
+        assert_eq!(
+            image.channel(1).data(),
+            &[1.0, 11.0, 21.0, 101.0, 111.0, 121.0]
+        );
     }
 
     #[test]

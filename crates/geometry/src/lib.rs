@@ -1,10 +1,18 @@
 //! Geometry for tcod: cameras and conventions, projection, sampling, the splat renderer,
 //! image filters and depth alignment. No burn here; everything is plain Rust on the CPU.
 
+pub mod alignment;
+pub mod association;
 pub mod camera;
+pub mod filters;
+pub mod flow;
 pub mod image;
 pub mod projection;
+mod raster;
 pub mod sampling;
+pub mod splat;
 
+pub use association::{associate, Association, NO_POINT};
 pub use camera::{CameraError, Intrinsics, Pose};
 pub use image::{is_valid_depth, DepthMap, Image, ImageError};
+pub use splat::{splat, SplatConfig, SplatError, SplatOutput, SplatPoints};

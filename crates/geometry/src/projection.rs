@@ -37,7 +37,10 @@ pub fn backproject(depth: &DepthMap, intrinsics: &Intrinsics, pose: &Pose) -> Ve
 }
 
 /// Camera-space point of every pixel (invalid pixels give `None`), row-major.
-pub fn backproject_to_camera(depth: &DepthMap, intrinsics: &Intrinsics) -> Vec<Option<Vector3<f64>>> {
+pub fn backproject_to_camera(
+    depth: &DepthMap,
+    intrinsics: &Intrinsics,
+) -> Vec<Option<Vector3<f64>>> {
     assert_eq!(depth.channels(), 1, "a depth map has one channel");
     let width = depth.width();
     depth
@@ -45,14 +48,19 @@ pub fn backproject_to_camera(depth: &DepthMap, intrinsics: &Intrinsics) -> Vec<O
         .iter()
         .enumerate()
         .map(|(i, &z)| {
-            is_valid_depth(z).then(|| intrinsics.unproject((i % width) as f64, (i / width) as f64, z as f64))
+            is_valid_depth(z)
+                .then(|| intrinsics.unproject((i % width) as f64, (i / width) as f64, z as f64))
         })
         .collect()
 }
 
 /// Pixel coordinates `(u, v)` and z-depth of a world point seen by a camera; `None` behind it.
 #[inline]
-pub fn project_world(point: &Vector3<f64>, intrinsics: &Intrinsics, pose: &Pose) -> Option<(f64, f64, f64)> {
+pub fn project_world(
+    point: &Vector3<f64>,
+    intrinsics: &Intrinsics,
+    pose: &Pose,
+) -> Option<(f64, f64, f64)> {
     intrinsics.project(&pose.world_to_camera_point(point))
 }
 
@@ -66,7 +74,13 @@ mod tests {
         let k = Intrinsics::new(60.0, 55.0, 15.5, 11.5).unwrap();
         let rotation = nalgebra::Rotation3::from_euler_angles(0.05, 0.2, -0.1).into_inner();
         let pose = Pose::from_rotation_translation(rotation, Vector3::new(0.3, 0.1, -0.2));
-        let depth = Image::from_fn(32, 24, 1, |x, y, _| if x == 3 && y == 4 { 0.0 } else { 1.0 + 0.01 * (x + y) as f32 });
+        let depth = Image::from_fn(32, 24, 1, |x, y, _| {
+            if x == 3 && y == 4 {
+                0.0
+            } else {
+                1.0 + 0.01 * (x + y) as f32
+            }
+        });
         let points = backproject(&depth, &k, &pose);
         assert_eq!(points.len(), 32 * 24 - 1);
         for p in &points {

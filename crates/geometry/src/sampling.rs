@@ -9,7 +9,12 @@ use crate::image::{is_valid_depth, Image};
 /// The four neighbours and weights of a bilinear sample, or `None` when the 2×2 support leaves
 /// the image.
 #[inline]
-pub fn bilinear_support(width: usize, height: usize, u: f64, v: f64) -> Option<([usize; 2], [usize; 2], [f64; 4])> {
+pub fn bilinear_support(
+    width: usize,
+    height: usize,
+    u: f64,
+    v: f64,
+) -> Option<([usize; 2], [usize; 2], [f64; 4])> {
     if !(u.is_finite() && v.is_finite()) || u < 0.0 || v < 0.0 {
         return None;
     }
@@ -17,16 +22,29 @@ pub fn bilinear_support(width: usize, height: usize, u: f64, v: f64) -> Option<(
     let y0 = v.floor() as usize;
     // A coordinate exactly on the last row/column still samples inside the image.
     let (x0, fx) = if x0 + 1 >= width {
-        if u == (width - 1) as f64 && width >= 2 { (width - 2, 1.0) } else { return None }
+        if u == (width - 1) as f64 && width >= 2 {
+            (width - 2, 1.0)
+        } else {
+            return None;
+        }
     } else {
         (x0, u - x0 as f64)
     };
     let (y0, fy) = if y0 + 1 >= height {
-        if v == (height - 1) as f64 && height >= 2 { (height - 2, 1.0) } else { return None }
+        if v == (height - 1) as f64 && height >= 2 {
+            (height - 2, 1.0)
+        } else {
+            return None;
+        }
     } else {
         (y0, v - y0 as f64)
     };
-    let weights = [(1.0 - fx) * (1.0 - fy), fx * (1.0 - fy), (1.0 - fx) * fy, fx * fy];
+    let weights = [
+        (1.0 - fx) * (1.0 - fy),
+        fx * (1.0 - fy),
+        (1.0 - fx) * fy,
+        fx * fy,
+    ];
     Some(([x0, x0 + 1], [y0, y0 + 1], weights))
 }
 
