@@ -175,6 +175,33 @@ impl PaddedFrame {
     }
 }
 
+/// Checks that `x` is `[batch, channels, H, W]` with the given batch and channel counts and
+/// returns its `[H, W]`.
+pub fn check_input(
+    x: &Tensor<4>,
+    name: &str,
+    batch: usize,
+    channels: usize,
+) -> Result<[usize; 2], NetError> {
+    let [n, c, height, width] = x.dims();
+    if n != batch || c != channels {
+        return Err(NetError::InvalidInput(format!(
+            "`{name}` is {n}×{c}×{height}×{width}, expected {batch}×{channels}×H×W"
+        )));
+    }
+    if height == 0 || width == 0 {
+        return Err(NetError::InvalidInput(format!("`{name}` is empty")));
+    }
+    Ok([height, width])
+}
+
+/// Edge-pads `x` to multiples of 16 and returns it with the padding used.
+pub fn pad_to_multiple(x: Tensor<4>) -> (Tensor<4>, Padding) {
+    let [_, _, height, width] = x.dims();
+    let padding = Padding::to_multiple(height, width, SIZE_MULTIPLE);
+    (pad_edge(x, padding), padding)
+}
+
 /// The values of a float tensor, row-major, on the host.
 pub fn tensor_to_vec<const D: usize>(tensor: Tensor<D>) -> Result<Vec<f32>, NetError> {
     tensor

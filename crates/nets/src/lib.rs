@@ -25,4 +25,4 @@ pub use temporal::TemporalFusionNet;
 pub use weights::{AlphaConvention, Precision, SafetensorsOptions};
 
 /// The backend-erased device type (re-exported so callers need not name burn).
-pub use burn::tensor::Device;
+pub use burn::tensor::{Device, Tensor};

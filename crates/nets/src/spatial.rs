@@ -7,7 +7,7 @@ use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
 use crate::error::NetError;
-use crate::input::PaddedFrame;
+use crate::input::{self, PaddedFrame};
 use crate::layers::{max_pool, rconv, reflect_conv, upsample2, NormKind};
 use crate::unet::{UNet, UNetShape};
 
@@ -88,6 +88,15 @@ impl SpatialFusionNet {
         // The release crops to the input size; with sizes multiples of 16 this keeps everything.
         let [batch, channels, _, _] = y.dims();
         y.slice([0..batch, 0..channels, 0..height, 0..width])
+    }
+
+    /// [`forward`](Self::forward) for an input of any size: checks the shape, pads to
+    /// multiples of 16 by edge replication, runs Φ and crops back.
+    pub fn forward_padded(&self, x: Tensor<4>) -> Result<Tensor<4>, NetError> {
+        let batch = x.dims()[0];
+        let [height, width] = input::check_input(&x, "input", batch, 4)?;
+        let (x, padding) = input::pad_to_multiple(x);
+        Ok(input::crop(self.forward(x), padding, height, width))
     }
 
     /// `s` for one frame of any size: depth in metres (H×W), colour H×W×3 in [0, 1]. Converts to

@@ -8,7 +8,7 @@ use burn::tensor::activation::{relu, sigmoid};
 use burn::tensor::{Device, Tensor};
 
 use crate::error::NetError;
-use crate::input::PaddedFrame;
+use crate::input::{self, PaddedFrame};
 use crate::layers::{
     downsample2, max_pool, norm, rconv, reflect_conv, upsample2, ConvNormPair, NormKind, ResBlock,
 };
@@ -132,6 +132,39 @@ impl TemporalFusionNet {
         prior_rgb: Tensor<4>,
     ) -> Tensor<4> {
         sigmoid(self.forward_logits(depth, rgb, prior_depth, prior_rgb))
+    }
+
+    /// [`forward`](Self::forward) for inputs of any size: checks the shapes, pads to multiples
+    /// of 16 by edge replication, runs Θ and crops back.
+    pub fn forward_padded(
+        &self,
+        depth: Tensor<4>,
+        rgb: Tensor<4>,
+        prior_depth: Tensor<4>,
+        prior_rgb: Tensor<4>,
+    ) -> Result<Tensor<4>, NetError> {
+        let batch = depth.dims()[0];
+        let size = input::check_input(&depth, "depth", batch, 1)?;
+        for (tensor, name, channels) in [
+            (&rgb, "rgb", 3),
+            (&prior_depth, "prior depth", 1),
+            (&prior_rgb, "prior rgb", 3),
+        ] {
+            if input::check_input(tensor, name, batch, channels)? != size {
+                return Err(NetError::InvalidInput(format!(
+                    "`{name}` is {:?}, the depth is {size:?}",
+                    &tensor.dims()[2..]
+                )));
+            }
+        }
+        let (depth, padding) = input::pad_to_multiple(depth);
+        let alpha = self.forward(
+            depth,
+            input::pad_edge(rgb, padding),
+            input::pad_edge(prior_depth, padding),
+            input::pad_edge(prior_rgb, padding),
+        );
+        Ok(input::crop(alpha, padding, size[0], size[1]))
     }
 
     /// α for one frame of any size: depths in metres (H×W), colours H×W×3 in [0, 1]. Converts

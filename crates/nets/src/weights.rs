@@ -50,6 +50,28 @@ pub struct HostTensor {
     pub data: Vec<f32>,
 }
 
+impl HostTensor {
+    /// The tensor on `device`, checking that it has `D` dimensions.
+    pub fn to_tensor<const D: usize>(&self, device: &Device) -> Result<Tensor<D>, NetError> {
+        let shape: [usize; D] = self.shape.clone().try_into().map_err(|_| {
+            NetError::InvalidInput(format!("shape {:?} is not {D}-dimensional", self.shape))
+        })?;
+        Ok(Tensor::from_data(
+            TensorData::new(self.data.clone(), shape),
+            device,
+        ))
+    }
+
+    /// A tensor read back to the host.
+    pub fn from_tensor<const D: usize>(tensor: Tensor<D>) -> Result<Self, NetError> {
+        let shape = tensor.dims().to_vec();
+        Ok(Self {
+            shape,
+            data: tensor_to_vec(tensor)?,
+        })
+    }
+}
+
 /// The file formats weights come in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -867,6 +889,38 @@ pub fn save_burn_record<N: FusionNetWeights>(net: &N, path: &Path) -> Result<(),
         .overwrite(true)
         .write_to_file(path)
         .map_err(|e| NetError::format(path, "burn record", e))
+}
+
+// ---- plain tensor files -----------------------------------------------------------------------
+
+/// Reads every float tensor of a safetensors file (inputs and outputs of `tcod model forward`).
+pub fn read_tensor_file(path: &Path) -> Result<BTreeMap<String, HostTensor>, NetError> {
+    Ok(read_safetensors(path)?.tensors)
+}
+
+/// Writes f32 tensors to a safetensors file.
+pub fn write_tensor_file(
+    path: &Path,
+    tensors: &BTreeMap<String, HostTensor>,
+) -> Result<(), NetError> {
+    let encoded: Vec<(String, Vec<usize>, Vec<u8>)> = tensors
+        .iter()
+        .map(|(name, tensor)| {
+            let bytes = tensor.data.iter().flat_map(|v| v.to_le_bytes()).collect();
+            (name.clone(), tensor.shape.clone(), bytes)
+        })
+        .collect();
+    let views = encoded
+        .iter()
+        .map(|(name, shape, bytes)| {
+            safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), bytes)
+                .map(|view| (name.clone(), view))
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| NetError::format(path, "safetensors", format!("{e:?}")))?;
+    let bytes = safetensors::serialize(views, &None)
+        .map_err(|e| NetError::format(path, "safetensors", format!("{e:?}")))?;
+    fs::write(path, bytes).map_err(|e| NetError::io(path, e))
 }
 
 // ---- convenience on the networks ---------------------------------------------------------------
