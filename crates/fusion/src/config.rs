@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use tcod_geometry::alignment::TiledAlignmentConfig;
 
 /// The fusion pipeline's settings. Missing fields take their default, so a TOML file may set
 /// only what it changes.
@@ -70,18 +71,33 @@ pub struct FusionConfig {
 pub struct ScaleAlignmentConfig {
     /// Off by default: it is meant for monocular input (the release applies it always).
     pub enabled: bool,
-    /// Tiles are W / `tile_divisor` pixels wide and high. Release: 4.
-    pub tile_divisor: usize,
-    /// Neighbouring tiles overlap by W / `overlap_divisor` pixels. Release: 48.
+    /// Tiles are W / `tiles_across` pixels wide and high. Release: 4.
+    pub tiles_across: usize,
+    /// Each tile is fitted over itself grown by W / `overlap_divisor` pixels. Release: 48.
     pub overlap_divisor: usize,
+    /// A tile with fewer static pixels than this takes the global fit.
+    pub min_samples: usize,
+}
+
+impl ScaleAlignmentConfig {
+    /// The tiling as the geometry crate's alignment takes it.
+    pub fn tiling(&self) -> TiledAlignmentConfig {
+        TiledAlignmentConfig {
+            tiles_across: self.tiles_across,
+            overlap_divisor: self.overlap_divisor,
+            min_samples: self.min_samples,
+        }
+    }
 }
 
 impl Default for ScaleAlignmentConfig {
     fn default() -> Self {
+        let tiling = TiledAlignmentConfig::default();
         Self {
             enabled: false,
-            tile_divisor: 4,
-            overlap_divisor: 48,
+            tiles_across: tiling.tiles_across,
+            overlap_divisor: tiling.overlap_divisor,
+            min_samples: tiling.min_samples,
         }
     }
 }
@@ -201,8 +217,8 @@ impl FusionConfig {
                 "must lie in (0, 1]",
             ));
         }
-        if self.scale_alignment.tile_divisor == 0 {
-            return Err(invalid("scale_alignment.tile_divisor", 0, "must be ≥ 1"));
+        if self.scale_alignment.tiles_across == 0 {
+            return Err(invalid("scale_alignment.tiles_across", 0, "must be ≥ 1"));
         }
         if self.scale_alignment.overlap_divisor == 0 {
             return Err(invalid("scale_alignment.overlap_divisor", 0, "must be ≥ 1"));
@@ -253,7 +269,7 @@ mod tests {
         assert_eq!(c.confidence_filter_factor, 8);
         assert_eq!(
             (
-                c.scale_alignment.tile_divisor,
+                c.scale_alignment.tiles_across,
                 c.scale_alignment.overlap_divisor
             ),
             (4, 48)

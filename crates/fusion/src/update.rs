@@ -235,3 +235,103 @@ fn rgb_at(rgb: &Image<f32>, pixel: usize) -> [f32; 3] {
     let data = rgb.data();
     [data[3 * pixel], data[3 * pixel + 1], data[3 * pixel + 2]]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct Maps {
+        depth: DepthMap,
+        rgb: Image<f32>,
+        alpha: Image<f32>,
+        beta: Image<f32>,
+        gamma: Image<f32>,
+    }
+
+    fn maps(alpha_at_centre: f32) -> Maps {
+        let mut alpha = Image::filled(8, 6, 1, 0.2f32);
+        alpha.set(3, 2, 0, alpha_at_centre);
+        Maps {
+            depth: Image::filled(8, 6, 1, 2.0),
+            rgb: Image::filled(8, 6, 3, 0.5),
+            alpha,
+            beta: Image::filled(8, 6, 1, 3.0),
+            gamma: Image::filled(8, 6, 1, 1.0),
+        }
+    }
+
+    /// A on the ray of pixel (3, 2) at z = 1, B behind it on the same ray, C behind the camera.
+    fn cloud() -> GlobalPointCloud {
+        let mut cloud = GlobalPointCloud::new();
+        cloud.push([0.0, 0.0, 1.0], [0.0; 3], 4.0);
+        cloud.push([0.0, 0.0, 3.0], [0.0; 3], 2.5);
+        cloud.push([0.0, 0.0, -1.0], [0.0; 3], 0.5);
+        cloud
+    }
+
+    fn run(cloud: &mut GlobalPointCloud, maps: &Maps) -> UpdateStats {
+        // Pixel (3, 2) sits on the optical axis.
+        let k = Intrinsics::new(10.0, 10.0, 3.0, 2.0).unwrap();
+        let pose = Pose::identity();
+        let inputs = UpdateInputs {
+            depth: &maps.depth,
+            rgb: &maps.rgb,
+            alpha: &maps.alpha,
+            beta: &maps.beta,
+            gamma: &maps.gamma,
+            intrinsics: &k,
+            pose: &pose,
+        };
+        update_point_cloud(cloud, &inputs, &FusionConfig::default())
+    }
+
+    #[test]
+    fn a_static_matched_point_is_blended_and_the_rest_decay() {
+        let mut cloud = cloud();
+        let stats = run(&mut cloud, &maps(0.2));
+        assert_eq!((stats.updated, stats.decayed, stats.removed), (1, 2, 1));
+        // Every pixel but A's has no point: 47 new points at d_t with ρ = γ.
+        assert_eq!(stats.added, 47);
+        assert_eq!(cloud.len(), 2 + 47);
+        // A: x ← (β·x + γ·z_t)/(β+γ) = (3·1 + 1·2)/4 along its ray; colour likewise; ρ = β + γ.
+        let a = cloud.positions()[0];
+        assert!(
+            a[0].abs() < 1e-6 && a[1].abs() < 1e-6 && (a[2] - 1.25).abs() < 1e-6,
+            "{a:?}"
+        );
+        assert!((cloud.colours()[0][1] - 0.125).abs() < 1e-6);
+        assert_eq!(cloud.confidences()[0], 4.0);
+        // B was occluded by A: ρ − 1. C (behind the camera) went under ε and is gone.
+        assert_eq!(cloud.positions()[1], [0.0, 0.0, 3.0]);
+        assert_eq!(cloud.confidences()[1], 1.5);
+        assert!(cloud.confidences()[2..].iter().all(|&rho| rho == 1.0));
+        assert!(cloud.positions()[2..]
+            .iter()
+            .all(|p| (p[2] - 2.0).abs() < 1e-6));
+    }
+
+    #[test]
+    fn a_dynamic_pixel_replaces_its_point_and_confidence_is_clamped() {
+        let mut cloud = cloud();
+        let stats = run(&mut cloud, &maps(0.9));
+        // α[x̂] ≥ 0.5: A is not updated, and its pixel becomes a new point too.
+        assert_eq!((stats.updated, stats.decayed, stats.added), (0, 3, 48));
+        assert_eq!(cloud.confidences()[0], 3.0);
+        assert_eq!(cloud.positions()[0], [0.0, 0.0, 1.0]);
+
+        let mut cloud = cloud_with_confidence(4.5);
+        let mut strong = maps(0.2);
+        strong.beta = Image::filled(8, 6, 1, 6.0);
+        run(&mut cloud, &strong);
+        assert_eq!(
+            cloud.confidences()[0],
+            FusionConfig::default().max_confidence
+        );
+    }
+
+    fn cloud_with_confidence(rho: f32) -> GlobalPointCloud {
+        let mut cloud = GlobalPointCloud::new();
+        cloud.push([0.0, 0.0, 1.0], [0.0; 3], rho);
+        cloud
+    }
+}
