@@ -1,10 +1,167 @@
-//! `tcod synth` (not built yet).
+//! `tcod synth`: writes synthetic native sequences with exact ground truth.
 
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
 use std::process::ExitCode;
+use std::time::Instant;
+use tcod_data::synth::estimator::Estimator;
+use tcod_data::synth::generate::{generate, Preset, SynthOptions, STEREO_BASELINE};
+use tcod_data::DepthFormat;
 
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum PresetArg {
+    /// 4 sequences × 24 frames at 160x128: a first run in seconds.
+    Quickstart,
+    /// 48 sequences × 32 frames at 320x256, for training.
+    Train,
+    /// 8 sequences × 48 frames at 320x256, for evaluation; never shares a scene with `train`.
+    Eval,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum EstimatorArg {
+    /// Stereo-like: error σ = k·z², low-frequency flicker per frame, edge bleeding, small holes.
+    Stereo,
+    /// Monocular-like: per-frame scale and shift of inverse depth, smooth distortion, blur.
+    Mono,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum DepthFormatArg {
+    /// OpenEXR, one float channel `Z`.
+    Exr,
+    /// NumPy float32 H×W.
+    Npy,
+    /// 16-bit PNG, millimetres.
+    Png,
+}
+
+/// Generate ray-cast sequences (textured room, moving boxes, spheres and cylinders) in the native
+/// format: rgb/, depth/ (a simulated estimate), gt/ (exact z-depth), flow/ (forward flow t→t+1,
+/// occluded or out-of-view pixels written as 1e10 = unknown) and dynamic/ (moving-object mask),
+/// one folder per sequence under --out. The same options always give identical files.
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Folder to write into (created when missing); sequence i goes to <out>/<preset>_<iiii>/.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Defaults for --sequences, --frames and --size, and the seed space: `train` and `eval`
+    /// never produce the same scene.
+    #[arg(long, value_enum, default_value = "quickstart")]
+    pub preset: PresetArg,
+    /// Number of sequences (default: the preset's).
+    #[arg(long)]
+    pub sequences: Option<usize>,
+    /// Frames per sequence (default: the preset's).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Image size as WIDTHxHEIGHT, e.g. 160x128 (default: the preset's).
+    #[arg(long, value_parser = parse_size)]
+    pub size: Option<(usize, usize)>,
+    /// Seed of the whole data set; sequence i's scene depends only on (preset, seed, i).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Which kind of depth estimator depth/ imitates.
+    #[arg(long, value_enum, default_value = "stereo")]
+    pub estimator: EstimatorArg,
+    /// Also render a right camera 0.1 m to the right, as a second sequence <name>_right/.
+    #[arg(long)]
+    pub stereo: bool,
+    /// Encoding of depth/ and gt/.
+    #[arg(long, value_enum, default_value = "npy")]
+    pub depth_format: DepthFormatArg,
+    /// Rays per pixel along each axis for the colour (anti-aliasing; ground truth uses the
+    /// pixel centre).
+    #[arg(long, default_value_t = 3)]
+    pub samples: usize,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("`tcod synth` is not available in this build yet")
+fn parse_size(text: &str) -> Result<(usize, usize), String> {
+    let (w, h) = text
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("size `{text}` is not WIDTHxHEIGHT"))?;
+    let parse = |s: &str| {
+        s.trim()
+            .parse::<usize>()
+            .map_err(|_| format!("size `{text}` is not WIDTHxHEIGHT"))
+    };
+    let (w, h) = (parse(w)?, parse(h)?);
+    if w < 8 || h < 8 || w > 8192 || h > 8192 {
+        return Err(format!(
+            "size {w}x{h}: width and height must be between 8 and 8192"
+        ));
+    }
+    Ok((w, h))
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let preset = match args.preset {
+        PresetArg::Quickstart => Preset::Quickstart,
+        PresetArg::Train => Preset::Train,
+        PresetArg::Eval => Preset::Eval,
+    };
+    let mut options = SynthOptions::from_preset(preset);
+    if let Some(sequences) = args.sequences {
+        options.sequences = sequences;
+    }
+    if let Some(frames) = args.frames {
+        options.frames = frames;
+    }
+    if let Some((width, height)) = args.size {
+        options.width = width;
+        options.height = height;
+    }
+    options.seed = args.seed;
+    options.stereo = args.stereo;
+    options.estimator = Estimator::preset(match args.estimator {
+        EstimatorArg::Stereo => "stereo",
+        EstimatorArg::Mono => "mono",
+    })
+    .expect("both estimator presets exist");
+    options.depth_format = match args.depth_format {
+        DepthFormatArg::Exr => DepthFormat::Exr,
+        DepthFormatArg::Npy => DepthFormat::Npy,
+        DepthFormatArg::Png => DepthFormat::Png16,
+    };
+    anyhow::ensure!(options.sequences > 0, "--sequences must be at least 1");
+    anyhow::ensure!(options.frames > 0, "--frames must be at least 1");
+    anyhow::ensure!(
+        (1..=16).contains(&args.samples),
+        "--samples must be between 1 and 16"
+    );
+    options.render.samples_per_axis = args.samples;
+
+    let cameras = if options.stereo { 2 } else { 1 };
+    let total = (options.sequences * options.frames * cameras) as u64;
+    let progress = ProgressBar::new(total);
+    progress.set_style(
+        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} frames, {elapsed} (eta {eta})")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    progress.set_message("synth");
+    let start = Instant::now();
+    let written = generate(&options, &args.out, &progress)
+        .with_context(|| format!("writing sequences to {}", args.out.display()))?;
+    progress.finish_and_clear();
+    println!(
+        "wrote {} sequence(s) of {} frames at {}x{} ({} estimate{}) to {} in {:.1} s",
+        written.len(),
+        options.frames,
+        options.width,
+        options.height,
+        options.estimator.name(),
+        if options.stereo {
+            format!(", right camera {STEREO_BASELINE} m")
+        } else {
+            String::new()
+        },
+        args.out.display(),
+        start.elapsed().as_secs_f64()
+    );
+    for path in &written {
+        println!("  {}", path.display());
+    }
+    Ok(ExitCode::SUCCESS)
 }

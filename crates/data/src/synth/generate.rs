@@ -17,6 +17,12 @@ use super::estimator::Estimator;
 use super::render::{render_frame, CameraModel, Flow, FlowStatus, RenderSettings, RenderedFrame};
 use super::rng::{derive_seed, tag};
 use super::scene::{Scene, SceneConfig};
+use crate::error::DataError;
+use crate::formats::DepthFormat;
+use crate::sequence::{FrameData, SequenceWriter};
+use indicatif::ProgressBar;
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
 use tcod_geometry::{DepthMap, Image};
 
 /// Distance between the left and the right camera of `--stereo`, metres (along the left
@@ -123,6 +129,8 @@ pub struct SynthOptions {
     pub estimator: Estimator,
     /// Also render the right camera of a stereo rig.
     pub stereo: bool,
+    /// Encoding of `depth/` and `gt/`.
+    pub depth_format: DepthFormat,
     pub render: RenderSettings,
     pub scene: SceneConfig,
 }
@@ -140,6 +148,7 @@ impl SynthOptions {
             seed: 0,
             estimator: Estimator::preset("stereo").expect("a known preset"),
             stereo: false,
+            depth_format: DepthFormat::Npy,
             render: RenderSettings::default(),
             scene: SceneConfig::default(),
         }
@@ -235,25 +244,207 @@ pub fn flow_for_file(flow: &Flow) -> Image<f32> {
     vectors
 }
 
+/// Writes one synthesized frame through `writer`.
+fn write_frame(writer: &mut SequenceWriter, frame: &SynthFrame) -> Result<(), DataError> {
+    let rgb = frame.render.rgb.map(|&c| c as f32 / 255.0);
+    let flow = frame.render.flow.as_ref().map(flow_for_file);
+    writer.write_frame(FrameData {
+        name: &frame.name,
+        pose: frame.render.pose,
+        rgb: &rgb,
+        depth: &frame.estimate,
+        gt: Some(&frame.render.depth),
+        flow: flow.as_ref(),
+        dynamic: Some(&frame.render.dynamic),
+    })
+}
+
+/// Renders and writes every sequence of `options` under `out` (created when missing), one
+/// folder per sequence and camera; `progress` advances by one per written frame. Frames are
+/// rendered in parallel batches and written in order. Returns the sequence folders.
+///
+/// Refuses to write into a sequence folder that already holds files.
+pub fn generate(
+    options: &SynthOptions,
+    out: &Path,
+    progress: &ProgressBar,
+) -> Result<Vec<PathBuf>, DataError> {
+    if options.width == 0 || options.height == 0 || options.frames == 0 {
+        return Err(DataError::invalid(
+            out,
+            format!(
+                "nothing to render: {} frames of {}x{}",
+                options.frames, options.width, options.height
+            ),
+        ));
+    }
+    std::fs::create_dir_all(out).map_err(|e| DataError::io(out, e))?;
+    let batch = 2 * rayon::current_num_threads().max(1);
+    let mut written = Vec::new();
+    for plan in plan_sequences(options) {
+        let dir = out.join(&plan.name);
+        let camera = plan.camera;
+        let mut writer = SequenceWriter::create(
+            &dir,
+            camera.width,
+            camera.height,
+            camera.intrinsics,
+            options.depth_format,
+        )?;
+        for start in (0..options.frames).step_by(batch) {
+            let end = (start + batch).min(options.frames);
+            let frames: Vec<SynthFrame> = (start..end)
+                .into_par_iter()
+                .map(|index| synthesize_frame(&plan, options, index))
+                .collect();
+            for frame in &frames {
+                write_frame(&mut writer, frame)?;
+                progress.inc(1);
+            }
+        }
+        writer.finish()?;
+        written.push(dir);
+    }
+    Ok(written)
+}
+
 #[cfg(test)]
-mod timing_tmp {
+mod tests {
     use super::*;
-    use rayon::prelude::*;
+    use crate::sequence::Sequence;
+
+    fn small_options(seed: u64) -> SynthOptions {
+        let mut options = SynthOptions::from_preset(Preset::Quickstart);
+        options.sequences = 2;
+        options.frames = 3;
+        options.width = 48;
+        options.height = 32;
+        options.seed = seed;
+        options.render.samples_per_axis = 2;
+        options
+    }
+
+    fn all_files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+        let mut out = Vec::new();
+        let mut stack = vec![dir.to_path_buf()];
+        while let Some(d) = stack.pop() {
+            for entry in std::fs::read_dir(&d).unwrap() {
+                let path = entry.unwrap().path();
+                if path.is_dir() {
+                    stack.push(path);
+                } else {
+                    out.push((
+                        path.strip_prefix(dir).unwrap().to_path_buf(),
+                        std::fs::read(&path).unwrap(),
+                    ));
+                }
+            }
+        }
+        out.sort();
+        out
+    }
+
     #[test]
-    #[ignore]
-    fn time_quickstart() {
-        let options = SynthOptions::from_preset(Preset::Quickstart);
-        let start = std::time::Instant::now();
-        let plans = plan_sequences(&options);
-        let n: usize = plans
-            .iter()
-            .map(|p| {
-                (0..options.frames)
-                    .into_par_iter()
-                    .map(|i| synthesize_frame(p, &options, i).estimate.pixel_count())
-                    .sum::<usize>()
-            })
-            .sum();
-        eprintln!("quickstart in memory: {:?} ({n})", start.elapsed());
+    fn the_same_seed_writes_identical_bytes() {
+        let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let options = small_options(3);
+        generate(&options, a.path(), &ProgressBar::hidden()).unwrap();
+        // A different thread count must not change a byte.
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        pool.install(|| generate(&options, b.path(), &ProgressBar::hidden()))
+            .unwrap();
+        let (files_a, files_b) = (all_files(a.path()), all_files(b.path()));
+        assert_eq!(files_a.len(), 2 * (1 + 3 * 4 + 2));
+        assert_eq!(files_a, files_b);
+    }
+
+    #[test]
+    fn written_sequences_read_back_as_rendered() {
+        let dir = tempfile::tempdir().unwrap();
+        let options = small_options(4);
+        let progress = ProgressBar::hidden();
+        let written = generate(&options, dir.path(), &progress).unwrap();
+        assert_eq!(progress.position(), 6);
+        assert_eq!(
+            written,
+            vec![
+                dir.path().join("quickstart_0000"),
+                dir.path().join("quickstart_0001")
+            ]
+        );
+        let sequence = Sequence::open(&written[1]).unwrap();
+        assert_eq!(sequence.frame_count(), 3);
+        assert_eq!(sequence.depth_format(), DepthFormat::Npy);
+        let plan = &plan_sequences(&options)[1];
+        for index in 0..3 {
+            let frame = synthesize_frame(plan, &options, index);
+            assert_eq!(sequence.read_rgb8(index).unwrap(), frame.render.rgb);
+            assert_eq!(
+                sequence.read_gt(index).unwrap().unwrap(),
+                frame.render.depth
+            );
+            assert_eq!(sequence.read_depth(index).unwrap(), frame.estimate);
+            assert_eq!(
+                sequence.read_dynamic(index).unwrap().unwrap(),
+                frame.render.dynamic
+            );
+            // JSON keeps the poses to the last bit or one ulp (serde_json's default float parser).
+            let (read, rendered) = (
+                sequence.pose(index).to_row_major(),
+                frame.render.pose.to_row_major(),
+            );
+            assert!(read
+                .iter()
+                .zip(&rendered)
+                .all(|(a, b)| (a - b).abs() <= 1e-15 * (1.0 + b.abs())));
+            let flow = sequence.read_flow(index).unwrap();
+            let Some(rendered) = &frame.render.flow else {
+                assert!(flow.is_none() && index == 2);
+                continue;
+            };
+            let flow = flow.unwrap();
+            for (i, status) in rendered.status.data().iter().enumerate() {
+                let written = [flow.data()[2 * i], flow.data()[2 * i + 1]];
+                if *status == FlowStatus::Visible as u8 {
+                    assert_eq!(
+                        written,
+                        [
+                            rendered.vectors.data()[2 * i],
+                            rendered.vectors.data()[2 * i + 1]
+                        ]
+                    );
+                } else {
+                    assert_eq!(written, [UNKNOWN_FLOW; 2]);
+                }
+            }
+        }
+        // Writing again into the same folder is refused instead of mixing two runs.
+        assert!(matches!(
+            generate(&options, dir.path(), &progress),
+            Err(DataError::Invalid { .. })
+        ));
+    }
+
+    #[test]
+    fn preset_seed_spaces_are_disjoint() {
+        for seed in 0..50 {
+            for index in 0..50 {
+                let train = sequence_seed(Preset::Train, seed, index);
+                let eval = sequence_seed(Preset::Eval, seed, index);
+                let quick = sequence_seed(Preset::Quickstart, seed, index);
+                assert_eq!((train >> 62, eval >> 62, quick >> 62), (1, 2, 0));
+            }
+        }
+        assert_ne!(
+            sequence_seed(Preset::Train, 1, 0),
+            sequence_seed(Preset::Train, 1, 1)
+        );
+        assert_ne!(
+            sequence_seed(Preset::Train, 1, 0),
+            sequence_seed(Preset::Train, 2, 0)
+        );
     }
 }
