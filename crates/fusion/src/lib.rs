@@ -13,6 +13,7 @@ pub mod error;
 pub mod fuser;
 mod nets_adapter;
 pub mod networks;
+pub mod pictures;
 pub mod point_cloud;
 pub mod prior;
 pub mod update;
