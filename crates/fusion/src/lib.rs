@@ -7,6 +7,7 @@
 
 pub mod alignment;
 pub mod blending;
+pub mod bundle;
 pub mod config;
 pub mod doubles;
 pub mod error;

@@ -1,10 +1,113 @@
-//! `tcod export` (not built yet).
+//! `tcod export`: package two network checkpoints and the fusion settings into the inference
+//! bundle `tcod infer` loads.
 
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-#[derive(clap::Args)]
-pub struct Args {}
+use anyhow::Context;
+use tcod_fusion::bundle::set_manifest_config;
+use tcod_fusion::FusionConfig;
+use tcod_nets::bundle::{SPATIAL_FILE, TEMPORAL_FILE};
+use tcod_nets::{
+    BundleManifest, Device, ModelBundle, NetEntry, NormKind, Precision, SpatialFusionNet,
+    TemporalFusionNet, WeightSource,
+};
 
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("`tcod export` is not available in this build yet")
+#[derive(clap::Args)]
+pub struct Args {
+    /// Θ checkpoint: a burn record or safetensors written by tcod training, or a release .pt.
+    #[arg(
+        long,
+        required_unless_present = "random_init",
+        conflicts_with = "random_init"
+    )]
+    temporal: Option<PathBuf>,
+    /// Φ checkpoint: a burn record or safetensors written by tcod training, or a release .pt.
+    #[arg(
+        long,
+        required_unless_present = "random_init",
+        conflicts_with = "random_init"
+    )]
+    spatial: Option<PathBuf>,
+    /// Store the weights in half precision (f16) to halve the bundle's size.
+    #[arg(long)]
+    half: bool,
+    /// Fusion settings (TOML, see FusionConfig) to store in the bundle's manifest; default:
+    /// the release's values.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Bundle directory to write (manifest.json, temporal.safetensors, spatial.safetensors).
+    #[arg(long)]
+    out: PathBuf,
+    /// For testing only: freshly initialised (random) networks instead of checkpoints — Θ with
+    /// layer norm, Φ with tcod's instance norm. The output is meaningless depth.
+    #[arg(long)]
+    random_init: bool,
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let config = match &args.config {
+        Some(path) => FusionConfig::load(path)?,
+        None => FusionConfig::default(),
+    };
+    // Weights are only passed through; the CPU device is enough.
+    let device = Device::flex();
+    let (temporal, spatial, source) = match (&args.temporal, &args.spatial) {
+        (Some(temporal_path), Some(spatial_path)) => {
+            let temporal = TemporalFusionNet::load(temporal_path, &device).with_context(|| {
+                format!(
+                    "loading the temporal network from {}",
+                    temporal_path.display()
+                )
+            })?;
+            let spatial = SpatialFusionNet::load(spatial_path, &device).with_context(|| {
+                format!(
+                    "loading the spatial network from {}",
+                    spatial_path.display()
+                )
+            })?;
+            let source = |path: &Path| WeightSource::TcodTrain {
+                checkpoint: Some(path.display().to_string()),
+            };
+            (
+                temporal,
+                spatial,
+                [source(temporal_path), source(spatial_path)],
+            )
+        }
+        _ => {
+            let temporal = TemporalFusionNet::new(NormKind::Layer, &device);
+            let spatial = SpatialFusionNet::new(SpatialFusionNet::default_trained_norm(), &device);
+            let source = WeightSource::TcodTrain {
+                checkpoint: Some("random initialisation (--random-init, for testing)".to_string()),
+            };
+            (temporal, spatial, [source.clone(), source])
+        }
+    };
+    let precision = if args.half {
+        Precision::F16
+    } else {
+        Precision::F32
+    };
+    let [temporal_source, spatial_source] = source;
+    let mut manifest = BundleManifest::new(
+        NetEntry::new(TEMPORAL_FILE, temporal.norm(), temporal_source, precision),
+        NetEntry::new(SPATIAL_FILE, spatial.norm(), spatial_source, precision),
+    );
+    set_manifest_config(&mut manifest, &config);
+    ModelBundle::write(&args.out, &temporal, &spatial, &manifest)
+        .with_context(|| format!("writing the bundle {}", args.out.display()))?;
+    println!(
+        "wrote {} (Θ {} norm, Φ {} norm, {}{})",
+        args.out.display(),
+        temporal.norm().name(),
+        spatial.norm().name(),
+        if args.half { "f16" } else { "f32" },
+        if args.random_init {
+            ", RANDOM weights for testing"
+        } else {
+            ""
+        }
+    );
+    Ok(ExitCode::SUCCESS)
 }
