@@ -429,6 +429,53 @@ mod tests {
     }
 
     #[test]
+    fn the_simulated_error_flickers_between_consecutive_frames_on_static_pixels() {
+        use tcod_geometry::sampling::sample_depth;
+        let mut options = small_options(5);
+        options.width = 96;
+        options.height = 72;
+        for estimator in ["stereo", "mono"] {
+            options.estimator = Estimator::preset(estimator).unwrap();
+            let plan = &plan_sequences(&options)[0];
+            let (a, b) = (
+                synthesize_frame(plan, &options, 0),
+                synthesize_frame(plan, &options, 1),
+            );
+            let flow = a.render.flow.as_ref().unwrap();
+            let (mut change, mut count) = (0.0, 0usize);
+            for y in 0..options.height {
+                for x in 0..options.width {
+                    let static_visible = a.render.dynamic.get(x, y, 0) == 0
+                        && flow.status.get(x, y, 0) == FlowStatus::Visible as u8;
+                    let (d, g) = (a.estimate.get(x, y, 0), a.render.depth.get(x, y, 0));
+                    if !static_visible || d <= 0.0 {
+                        continue;
+                    }
+                    let (u, v) = (
+                        x as f64 + flow.vectors.get(x, y, 0) as f64,
+                        y as f64 + flow.vectors.get(x, y, 1) as f64,
+                    );
+                    // The same surface point in frame t+1: its relative error there vs here.
+                    let (Some(d_next), Some(g_next)) = (
+                        sample_depth(&b.estimate, u, v),
+                        sample_depth(&b.render.depth, u, v),
+                    ) else {
+                        continue;
+                    };
+                    change += ((d / g) as f64 - (d_next / g_next) as f64).abs();
+                    count += 1;
+                }
+            }
+            let mean = change / count as f64;
+            assert!(count > 96 * 72 / 2, "{estimator}: {count} pixels");
+            assert!(
+                mean > 0.005,
+                "{estimator}: the error barely changes between frames ({mean})"
+            );
+        }
+    }
+
+    #[test]
     fn preset_seed_spaces_are_disjoint() {
         for seed in 0..50 {
             for index in 0..50 {
