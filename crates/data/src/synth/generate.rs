@@ -476,6 +476,60 @@ mod tests {
     }
 
     #[test]
+    fn the_static_scene_reprojects_exactly_and_corrupted_poses_do_not() {
+        use crate::check::{check_sequence, CheckOptions};
+        let dir = tempfile::tempdir().unwrap();
+        let mut options = small_options(6);
+        options.sequences = 1;
+        options.frames = 5;
+        options.width = 64;
+        options.height = 48;
+        let written = generate(&options, dir.path(), &ProgressBar::hidden()).unwrap();
+        let clean = check_sequence(
+            &Sequence::open(&written[0]).unwrap(),
+            &CheckOptions::default(),
+        )
+        .unwrap();
+        let clean_error = clean.median_reprojection_error.unwrap();
+        assert!(
+            clean_error < 1e-3,
+            "static reprojection error {clean_error}"
+        );
+        assert!(clean.warnings.is_empty(), "{:?}", clean.warnings);
+
+        // The same files with every pose after the first moved 0.2 m per frame along its z axis.
+        let corrupted = dir.path().join("corrupted");
+        for (relative, bytes) in all_files(&written[0]) {
+            let path = corrupted.join(relative);
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            std::fs::write(path, bytes).unwrap();
+        }
+        let json_path = corrupted.join("sequence.json");
+        let mut json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&json_path).unwrap()).unwrap();
+        for (k, frame) in json["frames"]
+            .as_array_mut()
+            .unwrap()
+            .iter_mut()
+            .enumerate()
+        {
+            let tz = frame["world_to_camera"][11].as_f64().unwrap();
+            frame["world_to_camera"][11] = serde_json::json!(tz + 0.2 * k as f64);
+        }
+        std::fs::write(&json_path, serde_json::to_vec(&json).unwrap()).unwrap();
+        let bad = check_sequence(
+            &Sequence::open(&corrupted).unwrap(),
+            &CheckOptions::default(),
+        )
+        .unwrap();
+        let bad_error = bad.median_reprojection_error.unwrap();
+        assert!(
+            bad_error > 1e-2 && bad_error > 50.0 * clean_error,
+            "corrupted poses give only {bad_error}"
+        );
+    }
+
+    #[test]
     fn preset_seed_spaces_are_disjoint() {
         for seed in 0..50 {
             for index in 0..50 {
