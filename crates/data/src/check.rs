@@ -1,5 +1,6 @@
 //! The reprojection check of a native sequence (`tcod check`): do the poses, intrinsics and
-//! depth agree with each other on the static scene?
+//! depth agree with each other on the static scene? It first runs [`Sequence::verify`], so a
+//! missing file or an image of the wrong size is an error.
 //!
 //! **Method.** For a source frame `t`, back-project its depth (ground truth when the sequence has
 //! `gt/`, else the input depth) to camera points with [`backproject`], leaving out pixels marked
@@ -29,6 +30,7 @@
 
 use crate::error::DataError;
 use crate::sequence::Sequence;
+use indicatif::ProgressBar;
 use nalgebra::{Matrix4, Vector3};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -212,7 +214,16 @@ impl FrameDepth {
 
 /// Runs the reprojection check (see the module docs).
 pub fn check_sequence(seq: &Sequence, options: &CheckOptions) -> Result<CheckReport, DataError> {
-    seq.verify_files()?;
+    check_sequence_with_progress(seq, options, &ProgressBar::hidden())
+}
+
+/// [`check_sequence`], advancing `progress` by one per source frame (its length is set here).
+pub fn check_sequence_with_progress(
+    seq: &Sequence,
+    options: &CheckOptions,
+    progress: &ProgressBar,
+) -> Result<CheckReport, DataError> {
+    seq.verify()?;
     let frames = seq.frame_count();
     let intrinsics = *seq.intrinsics();
     let (width, height) = seq.size();
@@ -234,7 +245,10 @@ pub fn check_sequence(seq: &Sequence, options: &CheckOptions) -> Result<CheckRep
     let mut pairs = Vec::new();
     let mut low_overlap_pairs = 0;
     let mut points_considered = 0;
-    for source in source_frames(frames, options.max_pairs) {
+    let sources = source_frames(frames, options.max_pairs);
+    progress.set_length(sources.len() as u64);
+    for source in sources {
+        progress.inc(1);
         loader.evict_before(source);
         let points = {
             let frame = loader.get(source)?;

@@ -20,8 +20,11 @@
 
 use crate::error::DataError;
 use crate::formats::flo::{read_flo, write_flo};
-use crate::formats::rgb::{read_mask, read_rgb, read_rgb8, write_mask, write_rgb};
+use crate::formats::rgb::{
+    image_dimensions, read_mask, read_rgb, read_rgb8, write_mask, write_rgb,
+};
 use crate::formats::DepthFormat;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
 use std::io::Write;
@@ -313,6 +316,33 @@ impl Sequence {
             return Ok(None);
         };
         Ok(Some(self.check_size(&path, read_mask(&path)?)?))
+    }
+
+    /// Checks that every file exists and has the size `sequence.json` gives: PNGs by their
+    /// header, depth and flow by reading them (frames in parallel). The first problem found in
+    /// frame order is returned.
+    pub fn verify(&self) -> Result<(), DataError> {
+        self.verify_files()?;
+        let problems: Vec<Result<(), DataError>> = (0..self.frame_count())
+            .into_par_iter()
+            .map(|i| self.verify_frame(i))
+            .collect();
+        problems.into_iter().collect()
+    }
+
+    fn verify_frame(&self, i: usize) -> Result<(), DataError> {
+        let mut headers = vec![self.rgb_path(i)];
+        headers.extend(self.dynamic_path(i));
+        for path in headers {
+            let size = image_dimensions(&path)?;
+            if size != self.size() {
+                return Err(DataError::size_mismatch(&path, self.size(), size));
+            }
+        }
+        self.read_depth(i)?;
+        self.read_gt(i)?;
+        self.read_flow(i)?;
+        Ok(())
     }
 
     /// Checks that every file the sequence needs exists (without reading them).

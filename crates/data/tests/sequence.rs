@@ -91,7 +91,7 @@ fn every_depth_format_round_trips_a_whole_sequence() {
         assert_eq!(seq.gt_format(), Some(format));
         assert!(seq.has_gt() && seq.has_flow() && seq.has_dynamic());
         assert_eq!(*seq.intrinsics(), intrinsics());
-        seq.verify_files().unwrap();
+        seq.verify().unwrap();
         for i in 0..3 {
             let f = frame(i);
             assert_eq!(seq.frame_name(i), format!("{i:06}"));
@@ -295,6 +295,20 @@ fn reading_an_image_of_the_wrong_size_names_the_file() {
         err.to_string().contains("depth/000001.exr") && err.to_string().contains("24x17"),
         "{err}"
     );
+    let err = seq.verify().unwrap_err();
+    assert!(matches!(err, DataError::SizeMismatch { .. }), "{err}");
+    assert!(
+        err.path().ends_with("dynamic/000000.png"),
+        "the first problem in frame order: {err}"
+    );
+    tcod_data::formats::rgb::write_mask(seq.dynamic_path(0).unwrap(), &Image::new(W, H, 1))
+        .unwrap();
+    tcod_data::formats::rgb::write_rgb(seq.rgb_path(0), &Image::new(W + 2, H, 3)).unwrap();
+    let err = seq.verify().unwrap_err();
+    assert!(
+        err.path().ends_with("rgb/000000.png") && err.to_string().contains("26x16"),
+        "{err}"
+    );
     std::fs::remove_file(seq.rgb_path(1)).unwrap();
     let err = seq.verify_files().unwrap_err();
     assert!(
@@ -339,7 +353,7 @@ fn reads_the_reference_room_sequence() {
     assert_eq!(seq.size(), (96, 72));
     assert_eq!(seq.depth_format(), DepthFormat::Npy);
     assert!(seq.has_gt() && seq.has_flow() && seq.has_dynamic());
-    seq.verify_files().unwrap();
+    seq.verify().unwrap();
     for i in 0..seq.frame_count() {
         let rgb = seq.read_rgb(i).unwrap();
         assert_eq!(rgb.channels(), 3);

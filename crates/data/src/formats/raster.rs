@@ -54,3 +54,15 @@ pub(crate) fn save(
         other => DataError::invalid(path, format!("cannot encode: {other}")),
     })
 }
+
+/// Width and height from the header of a PNG or JPEG, without decoding the pixels.
+pub(crate) fn dimensions(path: &Path) -> Result<(usize, usize), DataError> {
+    let reader = image::ImageReader::open(path)
+        .map_err(|e| DataError::io(path, e))?
+        .with_guessed_format()
+        .map_err(|e| DataError::io(path, e))?;
+    let (width, height) = reader
+        .into_dimensions()
+        .map_err(|e| DataError::decode(path, e))?;
+    Ok((width as usize, height as usize))
+}

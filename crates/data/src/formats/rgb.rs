@@ -16,6 +16,11 @@ use image::{DynamicImage, GrayImage, RgbImage};
 use std::path::Path;
 use tcod_geometry::Image;
 
+/// Width and height of a PNG or JPEG from its header (the pixels are not decoded).
+pub fn image_dimensions(path: impl AsRef<Path>) -> Result<(usize, usize), DataError> {
+    raster::dimensions(path.as_ref())
+}
+
 /// Reads a colour image as 3 channels in [0, 1].
 pub fn read_rgb(path: impl AsRef<Path>) -> Result<Image<f32>, DataError> {
     Ok(read_rgb8(path)?.map(|&v| v as f32 / 255.0))
