@@ -10,15 +10,44 @@ fn eval_reproduces_the_reference_numbers_as_json() {
     };
     let reference = shared.join("reference/metrics");
     let room = reference.join("room");
-    let output = tcod(&["eval", "--sequence", room.to_str().unwrap(), "--format", "json"]);
-    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let output = tcod(&[
+        "eval",
+        "--sequence",
+        room.to_str().unwrap(),
+        "--format",
+        "json",
+    ]);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     let report: serde_json::Value = serde_json::from_slice(&output.stdout).expect("stdout is JSON");
     let expected: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(reference.join("expected.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(reference.join("expected.json")).unwrap())
+            .unwrap();
     assert_eq!(report["frames"], expected["frames"]);
-    for (key, tolerance) in [("opw", 0.01), ("sc", 0.01), ("rtc", 0.01), ("tcc", 0.01), ("sd_l1", 0.001), ("rae", 0.001), ("rms", 0.001), ("rms_log", 0.001), ("d1", 0.001), ("d2", 0.001), ("d3", 0.001)] {
-        let (got, want) = (report[key].as_f64().unwrap(), expected[key].as_f64().unwrap());
-        assert!(((got - want) / want).abs() <= tolerance, "{key}: {got} vs {want}");
+    for (key, tolerance) in [
+        ("opw", 0.01),
+        ("sc", 0.01),
+        ("rtc", 0.01),
+        ("tcc", 0.01),
+        ("sd_l1", 0.001),
+        ("rae", 0.001),
+        ("rms", 0.001),
+        ("rms_log", 0.001),
+        ("d1", 0.001),
+        ("d2", 0.001),
+        ("d3", 0.001),
+    ] {
+        let (got, want) = (
+            report[key].as_f64().unwrap(),
+            expected[key].as_f64().unwrap(),
+        );
+        assert!(
+            ((got - want) / want).abs() <= tolerance,
+            "{key}: {got} vs {want}"
+        );
     }
     assert!(report["tcm"].as_f64().unwrap() > 0.0);
     assert_eq!(report["flow_source"], "ground-truth");
@@ -37,10 +66,23 @@ fn compare_and_epi_and_errors() {
     let epi = out.path().join("epi.png");
     let gt = room.join("gt");
     let output = tcod(&[
-        "eval", "--sequence", room.to_str().unwrap(), "--compare", gt.to_str().unwrap(),
-        "--format", "json", "--epi-row", "36", "--epi-out", epi.to_str().unwrap(),
+        "eval",
+        "--sequence",
+        room.to_str().unwrap(),
+        "--compare",
+        gt.to_str().unwrap(),
+        "--format",
+        "json",
+        "--epi-row",
+        "36",
+        "--epi-out",
+        epi.to_str().unwrap(),
     ]);
-    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
     let list: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     assert_eq!(list.as_array().unwrap().len(), 2);
     assert_eq!(list[0]["name"], "input (depth/)");
@@ -49,14 +91,35 @@ fn compare_and_epi_and_errors() {
     // Three panels of 8 frames × 4 rows, two separators, the room's 96 columns.
     let picture = std::fs::read(&epi).unwrap();
     assert_eq!(&picture[1..4], b"PNG");
-    let (w, h) = (u32::from_be_bytes(picture[16..20].try_into().unwrap()), u32::from_be_bytes(picture[20..24].try_into().unwrap()));
+    let (w, h) = (
+        u32::from_be_bytes(picture[16..20].try_into().unwrap()),
+        u32::from_be_bytes(picture[20..24].try_into().unwrap()),
+    );
     assert_eq!((w, h), (96, 3 * 32 + 4));
 
     let nowhere = out.path().join("no-such-predictions");
-    let output = tcod(&["eval", "--sequence", room.to_str().unwrap(), "--pred", nowhere.to_str().unwrap()]);
+    let output = tcod(&[
+        "eval",
+        "--sequence",
+        room.to_str().unwrap(),
+        "--pred",
+        nowhere.to_str().unwrap(),
+    ]);
     assert_eq!(output.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&output.stderr).contains("no-such-predictions"));
-    let output = tcod(&["eval", "--sequence", room.to_str().unwrap(), "--epi-row", "80", "--epi-out", epi.to_str().unwrap()]);
+    let output = tcod(&[
+        "eval",
+        "--sequence",
+        room.to_str().unwrap(),
+        "--epi-row",
+        "80",
+        "--epi-out",
+        epi.to_str().unwrap(),
+    ]);
     assert_eq!(output.status.code(), Some(1));
-    assert!(String::from_utf8_lossy(&output.stderr).contains("row 80"), "{}", String::from_utf8_lossy(&output.stderr));
+    assert!(
+        String::from_utf8_lossy(&output.stderr).contains("row 80"),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
 }

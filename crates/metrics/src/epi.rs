@@ -19,19 +19,32 @@ const SEPARATOR: usize = 2;
 #[derive(Debug, thiserror::Error)]
 pub enum EpiError {
     #[error("EPI row {row} is outside frame {frame}, which has {height} rows")]
-    RowOutside { row: usize, frame: usize, height: usize },
+    RowOutside {
+        row: usize,
+        frame: usize,
+        height: usize,
+    },
     #[error("EPI frame {frame}: the {panel} is {found} px wide, the first frame {expected}")]
-    WidthMismatch { frame: usize, panel: &'static str, expected: usize, found: usize },
+    WidthMismatch {
+        frame: usize,
+        panel: &'static str,
+        expected: usize,
+        found: usize,
+    },
     #[error("an EPI picture needs at least one frame")]
     NoFrames,
     #[error("{}: cannot write the EPI picture: {source}", .path.display())]
-    Write { path: PathBuf, source: image::ImageError },
+    Write {
+        path: PathBuf,
+        source: image::ImageError,
+    },
 }
 
 /// The jet colour of `t` in [0, 1] (clamped), as 8-bit RGB.
 pub fn jet(t: f32) -> [u8; 3] {
     let t = t.clamp(0.0, 1.0);
-    let channel = |centre: f32| ((1.5 - (4.0 * t - centre).abs()).clamp(0.0, 1.0) * 255.0).round() as u8;
+    let channel =
+        |centre: f32| ((1.5 - (4.0 * t - centre).abs()).clamp(0.0, 1.0) * 255.0).round() as u8;
     [channel(3.0), channel(2.0), channel(1.0)]
 }
 
@@ -47,19 +60,43 @@ pub struct EpiSlices {
 
 impl EpiSlices {
     pub fn new(row: usize) -> Self {
-        Self { row, width: None, input: vec![], output: vec![], truth: vec![] }
+        Self {
+            row,
+            width: None,
+            input: vec![],
+            output: vec![],
+            truth: vec![],
+        }
     }
 
     /// Adds the next frame's input, output and ground-truth depth.
-    pub fn push(&mut self, input: &DepthMap, output: &DepthMap, truth: &DepthMap) -> Result<(), EpiError> {
+    pub fn push(
+        &mut self,
+        input: &DepthMap,
+        output: &DepthMap,
+        truth: &DepthMap,
+    ) -> Result<(), EpiError> {
         let frame = self.input.len();
         let width = *self.width.get_or_insert(input.width());
-        for (panel, map) in [("input", input), ("output", output), ("ground truth", truth)] {
+        for (panel, map) in [
+            ("input", input),
+            ("output", output),
+            ("ground truth", truth),
+        ] {
             if self.row >= map.height() {
-                return Err(EpiError::RowOutside { row: self.row, frame, height: map.height() });
+                return Err(EpiError::RowOutside {
+                    row: self.row,
+                    frame,
+                    height: map.height(),
+                });
             }
             if map.width() != width {
-                return Err(EpiError::WidthMismatch { frame, panel, expected: width, found: map.width() });
+                return Err(EpiError::WidthMismatch {
+                    frame,
+                    panel,
+                    expected: width,
+                    found: map.width(),
+                });
             }
         }
         let row = |map: &DepthMap| map.channel(0).row(self.row).to_vec();
@@ -73,7 +110,12 @@ impl EpiSlices {
     /// the ground truth has none).
     pub fn depth_range(&self) -> Option<(f32, f32)> {
         let collect = |panels: &[&Vec<Vec<f32>>]| -> Vec<f32> {
-            panels.iter().flat_map(|p| p.iter().flatten()).copied().filter(|&d| is_valid_depth(d)).collect()
+            panels
+                .iter()
+                .flat_map(|p| p.iter().flatten())
+                .copied()
+                .filter(|&d| is_valid_depth(d))
+                .collect()
         };
         let mut values = collect(&[&self.truth]);
         if values.is_empty() {
@@ -85,7 +127,11 @@ impl EpiSlices {
         values.sort_unstable_by(f32::total_cmp);
         let at = |q: f32| values[((values.len() - 1) as f32 * q).round() as usize];
         let (low, high) = (at(0.02), at(0.98));
-        Some(if high > low { (low, high) } else { (low, low + 1.0) })
+        Some(if high > low {
+            (low, high)
+        } else {
+            (low, low + 1.0)
+        })
     }
 
     /// Renders the picture, each frame `rows_per_frame` pixels tall.
@@ -97,13 +143,22 @@ impl EpiSlices {
         let height = 3 * panel_height + 2 * SEPARATOR;
         let (low, high) = self.depth_range().unwrap_or((0.0, 1.0));
         let mut picture = Image::filled(width, height, 3, 255u8);
-        for (p, panel) in [&self.input, &self.output, &self.truth].into_iter().enumerate() {
+        for (p, panel) in [&self.input, &self.output, &self.truth]
+            .into_iter()
+            .enumerate()
+        {
             let top = p * (panel_height + SEPARATOR);
             for (t, values) in panel.iter().enumerate() {
                 for (x, &d) in values.iter().enumerate() {
-                    let colour = if is_valid_depth(d) { jet((d - low) / (high - low)) } else { [0, 0, 0] };
+                    let colour = if is_valid_depth(d) {
+                        jet((d - low) / (high - low))
+                    } else {
+                        [0, 0, 0]
+                    };
                     for r in 0..rows_per_frame {
-                        picture.pixel_mut(x, top + t * rows_per_frame + r).copy_from_slice(&colour);
+                        picture
+                            .pixel_mut(x, top + t * rows_per_frame + r)
+                            .copy_from_slice(&colour);
                     }
                 }
             }
@@ -122,7 +177,10 @@ pub fn write_png(path: &Path, picture: &Image<u8>) -> Result<(), EpiError> {
         picture.height() as u32,
         image::ExtendedColorType::Rgb8,
     )
-    .map_err(|source| EpiError::Write { path: path.to_path_buf(), source })
+    .map_err(|source| EpiError::Write {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 #[cfg(test)]
@@ -139,7 +197,15 @@ mod tests {
 
     #[test]
     fn panels_hold_the_chosen_row_over_time() {
-        let depth = |t: usize| Image::from_fn(6, 4, 1, |x, y, _| if y == 2 { 1.0 + x as f32 + t as f32 } else { 100.0 });
+        let depth = |t: usize| {
+            Image::from_fn(6, 4, 1, |x, y, _| {
+                if y == 2 {
+                    1.0 + x as f32 + t as f32
+                } else {
+                    100.0
+                }
+            })
+        };
         let mut slices = EpiSlices::new(2);
         for t in 0..3 {
             let mut output = depth(t);
@@ -168,11 +234,27 @@ mod tests {
     fn bad_rows_and_widths_are_errors() {
         let map = Image::filled(5, 3, 1, 1.0f32);
         let mut slices = EpiSlices::new(3);
-        assert!(matches!(slices.push(&map, &map, &map), Err(EpiError::RowOutside { row: 3, height: 3, .. })));
+        assert!(matches!(
+            slices.push(&map, &map, &map),
+            Err(EpiError::RowOutside {
+                row: 3,
+                height: 3,
+                ..
+            })
+        ));
         let mut slices = EpiSlices::new(0);
         slices.push(&map, &map, &map).unwrap();
         let wide = Image::filled(6, 3, 1, 1.0f32);
-        assert!(matches!(slices.push(&map, &wide, &map), Err(EpiError::WidthMismatch { panel: "output", .. })));
-        assert!(matches!(EpiSlices::new(0).render(1), Err(EpiError::NoFrames)));
+        assert!(matches!(
+            slices.push(&map, &wide, &map),
+            Err(EpiError::WidthMismatch {
+                panel: "output",
+                ..
+            })
+        ));
+        assert!(matches!(
+            EpiSlices::new(0).render(1),
+            Err(EpiError::NoFrames)
+        ));
     }
 }

@@ -64,7 +64,10 @@ impl FrameSource for InMemoryFrames {
 
     fn has_flow(&self) -> bool {
         let n = self.frames.len();
-        self.frames.iter().take(n.saturating_sub(1)).all(|f| f.flow.is_some())
+        self.frames
+            .iter()
+            .take(n.saturating_sub(1))
+            .all(|f| f.flow.is_some())
     }
 
     fn frame(&self, index: usize) -> Result<EvalFrame, EvalError> {
@@ -105,9 +108,16 @@ pub enum EvalError {
     #[error("{}: the sequence has no ground truth (gt/) to score against", .0.display())]
     NoGroundTruth(std::path::PathBuf),
     #[error("{}: no prediction for frame {frame} (expected {frame}.exr, {frame}.npy or {frame}.png)", .dir.display())]
-    MissingPrediction { dir: std::path::PathBuf, frame: String },
+    MissingPrediction {
+        dir: std::path::PathBuf,
+        frame: String,
+    },
     #[error("{}: several predictions for frame {frame} ({found}); keep one format", .dir.display())]
-    AmbiguousPrediction { dir: std::path::PathBuf, frame: String, found: String },
+    AmbiguousPrediction {
+        dir: std::path::PathBuf,
+        frame: String,
+        found: String,
+    },
     #[error(transparent)]
     Data(#[from] tcod_data::DataError),
 }
@@ -184,7 +194,11 @@ fn shape(image: &Image<f32>) -> (usize, usize, usize) {
     (image.width(), image.height(), image.channels())
 }
 
-fn prepare(frame: EvalFrame, size: (usize, usize), options: &EvalOptions) -> Result<Prepared, EvalError> {
+fn prepare(
+    frame: EvalFrame,
+    size: (usize, usize),
+    options: &EvalOptions,
+) -> Result<Prepared, EvalError> {
     let (w, h) = size;
     let check = |what: &'static str, image: &Image<f32>, channels: usize| {
         if shape(image) != (w, h, channels) {
@@ -203,9 +217,22 @@ fn prepare(frame: EvalFrame, size: (usize, usize), options: &EvalOptions) -> Res
     if let Some(flow) = &frame.flow {
         check("the optical flow", flow, 2)?;
     }
-    let (prediction, _) = align_to_truth(&frame.prediction, &frame.truth, options.alignment, &options.limits)
-        .map_err(|source| EvalError::Align { frame: frame.name.clone(), source })?;
-    Ok(Prepared { frame: EvalFrame { prediction, ..frame } })
+    let (prediction, _) = align_to_truth(
+        &frame.prediction,
+        &frame.truth,
+        options.alignment,
+        &options.limits,
+    )
+    .map_err(|source| EvalError::Align {
+        frame: frame.name.clone(),
+        source,
+    })?;
+    Ok(Prepared {
+        frame: EvalFrame {
+            prediction,
+            ..frame
+        },
+    })
 }
 
 /// Scores a sequence. `progress(done, total)` is called after each frame.
@@ -232,21 +259,47 @@ pub fn evaluate(
         let current = prepare(source.frame(index)?, size, options)?;
         let (a, b) = (&previous.frame, &current.frame);
         let pair = format!("{}→{}", a.name, b.name);
-        let flow_error = |source| EvalError::Flow { frame: pair.clone(), source };
-        let ssim_error = |source| EvalError::Ssim { frame: pair.clone(), source };
+        let flow_error = |source| EvalError::Flow {
+            frame: pair.clone(),
+            source,
+        };
+        let ssim_error = |source| EvalError::Ssim {
+            frame: pair.clone(),
+            source,
+        };
         let flow = match (&a.flow, use_truth_flow) {
             (Some(flow), true) => flow.clone(),
-            _ => estimate_flow(&to_grey(&a.colour), &to_grey(&b.colour), &options.flow).map_err(flow_error)?,
+            _ => estimate_flow(&to_grey(&a.colour), &to_grey(&b.colour), &options.flow)
+                .map_err(flow_error)?,
         };
-        if let Some(stats) = warp_consistency(&a.prediction, &b.prediction, &a.colour, &b.colour, &flow, limits) {
+        if let Some(stats) = warp_consistency(
+            &a.prediction,
+            &b.prediction,
+            &a.colour,
+            &b.colour,
+            &flow,
+            Some(&a.truth),
+            limits,
+        ) {
             opw.push(stats.mean_abs_change);
             rtc.push(stats.consistent_fraction);
         }
         let induced = pose_induced_flow(&a.prediction, &intrinsics, &a.pose, &b.pose);
-        if let Some(stats) = warp_consistency(&a.prediction, &b.prediction, &a.colour, &b.colour, &induced, limits) {
+        if let Some(stats) = warp_consistency(
+            &a.prediction,
+            &b.prediction,
+            &a.colour,
+            &b.colour,
+            &induced,
+            Some(&a.truth),
+            limits,
+        ) {
             sc.push(stats.mean_abs_change);
         }
-        tcc.push(temporal_change_consistency(&a.prediction, &b.prediction, &a.truth, &b.truth, limits).map_err(ssim_error)?);
+        tcc.push(
+            temporal_change_consistency(&a.prediction, &b.prediction, &a.truth, &b.truth, limits)
+                .map_err(ssim_error)?,
+        );
         let depth_flow = |first: &DepthMap, second: &DepthMap| {
             let (i0, i1) = depth_pair_as_intensity(first, second, limits);
             estimate_flow(&i0, &i1, &options.flow)
@@ -255,7 +308,13 @@ pub fn evaluate(
             || depth_flow(&a.prediction, &b.prediction),
             || depth_flow(&a.truth, &b.truth),
         );
-        tcm.push(temporal_motion_consistency(&predicted_motion.map_err(flow_error)?, &true_motion.map_err(flow_error)?).map_err(ssim_error)?);
+        tcm.push(
+            temporal_motion_consistency(
+                &predicted_motion.map_err(flow_error)?,
+                &true_motion.map_err(flow_error)?,
+            )
+            .map_err(ssim_error)?,
+        );
         spatial.add_frame(&b.prediction, &b.truth, limits);
         previous = current;
         progress(index + 1, n);
@@ -277,7 +336,11 @@ pub fn evaluate(
         d1: spatial.d1,
         d2: spatial.d2,
         d3: spatial.d3,
-        flow_source: if use_truth_flow { "ground-truth".into() } else { format!("estimated ({METHOD})") },
+        flow_source: if use_truth_flow {
+            "ground-truth".into()
+        } else {
+            format!("estimated ({METHOD})")
+        },
         tcm_flow: METHOD.into(),
         alignment: options.alignment.name().into(),
         max_depth: limits.max_depth,
@@ -310,18 +373,30 @@ mod tests {
         let frames = (0..frames)
             .map(|t| {
                 let offset = SPEED * t as f64;
-                let truth = Image::from_fn(W, H, 1, |x, y, _| scene_depth(x as f64 + offset, y as f64));
+                let truth =
+                    Image::from_fn(W, H, 1, |x, y, _| scene_depth(x as f64 + offset, y as f64));
                 EvalFrame {
                     name: format!("{t:06}"),
-                    colour: Image::from_fn(W, H, 3, |x, y, c| scene_colour(x as f64 + offset, y as f64, c)),
+                    colour: Image::from_fn(W, H, 3, |x, y, c| {
+                        scene_colour(x as f64 + offset, y as f64, c)
+                    }),
                     prediction: truth.map(|&g| prediction(t, g)),
                     truth,
-                    flow: Some(Image::from_fn(W, H, 2, |_, _, c| if c == 0 { -SPEED as f32 } else { 0.0 })),
+                    flow: Some(Image::from_fn(W, H, 2, |_, _, c| {
+                        if c == 0 {
+                            -SPEED as f32
+                        } else {
+                            0.0
+                        }
+                    })),
                     pose: Pose::identity(),
                 }
             })
             .collect();
-        InMemoryFrames { intrinsics: Intrinsics::new(40.0, 40.0, 19.5, 15.5).unwrap(), frames }
+        InMemoryFrames {
+            intrinsics: Intrinsics::new(40.0, 40.0, 19.5, 15.5).unwrap(),
+            frames,
+        }
     }
 
     fn run(source: &InMemoryFrames, options: &EvalOptions) -> Report {
@@ -348,7 +423,11 @@ mod tests {
         assert!((report.rms - 0.1).abs() < 1e-5);
         // RAE = mean of 0.1/g over the pooled truth of all frames.
         let source = sliding(3, |_, g| g);
-        let (sum, count) = source.frames.iter().flat_map(|f| f.truth.data()).fold((0.0, 0), |(s, c), &g| (s + 0.1 / g as f64, c + 1));
+        let (sum, count) = source
+            .frames
+            .iter()
+            .flat_map(|f| f.truth.data())
+            .fold((0.0, 0), |(s, c), &g| (s + 0.1 / g as f64, c + 1));
         assert!((report.rae - sum / count as f64).abs() < 1e-6);
         assert!(report.sd_l1 < 1e-6);
     }
@@ -359,11 +438,23 @@ mod tests {
         let flicker = sliding(3, |t, g| if t % 2 == 1 { g * 1.05 } else { g });
         let report = run(&flicker, &EvalOptions::default());
         assert_eq!(report.rtc, 0.0);
-        let mean_truth = flicker.frames[0].truth.data().iter().map(|&g| g as f64).sum::<f64>() / (W * H) as f64;
-        assert!((report.opw / (0.05 * mean_truth) - 1.0).abs() < 0.03, "{report:?}");
+        let mean_truth = flicker.frames[0]
+            .truth
+            .data()
+            .iter()
+            .map(|&g| g as f64)
+            .sum::<f64>()
+            / (W * H) as f64;
+        assert!(
+            (report.opw / (0.05 * mean_truth) - 1.0).abs() < 0.03,
+            "{report:?}"
+        );
         assert!(report.sd_l1 > 0.0);
         // A per-frame scale in inverse depth is exactly what alignment undoes.
-        let options = EvalOptions { alignment: Alignment::Scale, ..EvalOptions::default() };
+        let options = EvalOptions {
+            alignment: Alignment::Scale,
+            ..EvalOptions::default()
+        };
         let aligned = run(&flicker, &options);
         assert!(aligned.opw < 1e-4 && aligned.rms < 1e-4, "{aligned:?}");
         assert_eq!(aligned.alignment, "scale");
@@ -373,14 +464,19 @@ mod tests {
     fn without_flow_the_colour_frames_give_it() {
         let mut source = wall();
         for frame in &mut source.frames {
-            frame.prediction = frame.prediction.map(|&d| d + 0.05 * (frame.name.parse::<f32>().unwrap()));
+            frame.prediction = frame
+                .prediction
+                .map(|&d| d + 0.05 * (frame.name.parse::<f32>().unwrap()));
         }
         let with_flow = run(&source, &EvalOptions::default());
         source.frames[0].flow = None;
         assert!(!source.has_flow());
         let report = run(&source, &EvalOptions::default());
         assert_eq!(report.flow_source, "estimated (TV-L1)");
-        assert!((report.opw - 0.05).abs() < 1e-4 && (with_flow.opw - 0.05).abs() < 1e-6, "{report:?}");
+        assert!(
+            (report.opw - 0.05).abs() < 1e-4 && (with_flow.opw - 0.05).abs() < 1e-6,
+            "{report:?}"
+        );
         assert!(report.rtc == 0.0 && with_flow.rtc == 0.0);
     }
 
@@ -394,15 +490,29 @@ mod tests {
                 let truth = Image::filled(W, H, 1, 2.0f32);
                 EvalFrame {
                     name: format!("{t}"),
-                    colour: Image::from_fn(W, H, 3, |x, y, c| (0.5 + 0.3 * (0.4 * (x as f64 + shift) + 0.3 * y as f64 + c as f64).sin()) as f32),
+                    colour: Image::from_fn(W, H, 3, |x, y, c| {
+                        (0.5 + 0.3 * (0.4 * (x as f64 + shift) + 0.3 * y as f64 + c as f64).sin())
+                            as f32
+                    }),
                     prediction: truth.clone(),
                     truth,
-                    flow: Some(Image::from_fn(W, H, 2, |_, _, c| if c == 0 { -1.0 } else { 0.0 })),
-                    pose: Pose::from_rotation_translation(nalgebra::Matrix3::identity(), nalgebra::Vector3::new(-0.05 * shift, 0.0, 0.0)),
+                    flow: Some(Image::from_fn(
+                        W,
+                        H,
+                        2,
+                        |_, _, c| if c == 0 { -1.0 } else { 0.0 },
+                    )),
+                    pose: Pose::from_rotation_translation(
+                        nalgebra::Matrix3::identity(),
+                        nalgebra::Vector3::new(-0.05 * shift, 0.0, 0.0),
+                    ),
                 }
             })
             .collect();
-        InMemoryFrames { intrinsics: k, frames }
+        InMemoryFrames {
+            intrinsics: k,
+            frames,
+        }
     }
 
     #[test]
@@ -413,9 +523,13 @@ mod tests {
         // test everywhere and SC has nothing to score.
         let mut frozen = sliding(2, |_, g| g);
         for frame in &mut frozen.frames {
-            frame.colour = Image::from_fn(W, H, 3, |x, _, c| if (x + c) % 2 == 0 { 0.0 } else { 1.0 });
+            frame.colour =
+                Image::from_fn(W, H, 3, |x, _, c| if (x + c) % 2 == 0 { 0.0 } else { 1.0 });
         }
-        assert!(matches!(evaluate(&frozen, &EvalOptions::default(), &mut |_, _| {}), Err(EvalError::EmptyMask { metric: "OPW" })));
+        assert!(matches!(
+            evaluate(&frozen, &EvalOptions::default(), &mut |_, _| {}),
+            Err(EvalError::EmptyMask { metric: "OPW" })
+        ));
     }
 
     #[test]
@@ -423,10 +537,19 @@ mod tests {
         let mut source = sliding(3, |_, g| g);
         source.frames[1].truth = Image::new(W, H - 1, 1);
         let error = evaluate(&source, &EvalOptions::default(), &mut |_, _| {}).unwrap_err();
-        assert!(matches!(&error, EvalError::Shape { frame, what: "the ground truth", .. } if frame == "000001"), "{error}");
+        assert!(
+            matches!(&error, EvalError::Shape { frame, what: "the ground truth", .. } if frame == "000001"),
+            "{error}"
+        );
         let one = sliding(1, |_, g| g);
-        assert!(matches!(evaluate(&one, &EvalOptions::default(), &mut |_, _| {}), Err(EvalError::TooFewFrames(1))));
+        assert!(matches!(
+            evaluate(&one, &EvalOptions::default(), &mut |_, _| {}),
+            Err(EvalError::TooFewFrames(1))
+        ));
         let empty = sliding(2, |_, _| 0.0);
-        assert!(matches!(evaluate(&empty, &EvalOptions::default(), &mut |_, _| {}), Err(EvalError::NoValidPixels)));
+        assert!(matches!(
+            evaluate(&empty, &EvalOptions::default(), &mut |_, _| {}),
+            Err(EvalError::NoValidPixels)
+        ));
     }
 }

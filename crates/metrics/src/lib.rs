@@ -2,13 +2,13 @@
 //! metrics (RAE, RMS, RMS(log), δ1–3, SD(L1)), their masks, SSIM, per-frame alignment of
 //! monocular predictions, a classical dense optical flow, sequence-level reports and EPI pictures.
 
-pub mod masks;
-pub mod ssim;
-pub mod temporal;
-pub mod spatial;
 pub mod align;
-pub mod optical_flow;
-pub mod evaluate;
 pub mod epi;
-pub mod table;
+pub mod evaluate;
+pub mod masks;
+pub mod optical_flow;
 pub mod source;
+pub mod spatial;
+pub mod ssim;
+pub mod table;
+pub mod temporal;

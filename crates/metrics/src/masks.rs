@@ -3,6 +3,11 @@
 //! A temporal pair (t, t+1) keeps pixel x of frame t when the colour of frame t+1 warped back
 //! along the correspondence matches `c_t` (`exp(−κ·‖c_t − c_w^{t+1}‖₂) > 1e-2`, κ = 50, colours
 //! in [0, 1]), the correspondence is no longer than 250 px, and the depths involved are valid.
+//!
+//! The optional maximum depth (Sintel evaluations use 30 m) bounds the *ground truth*, as the
+//! evaluation region: spatial metrics and TCC drop pixels whose ground truth lies beyond it, and
+//! the warp metrics (OPW, RTC, SC) drop pixels whose frame-t ground truth does. Predictions are
+//! never dropped for being far, which would reward wrong far predictions.
 
 use tcod_geometry::sampling::sample_into;
 use tcod_geometry::{is_valid_depth, Image};
@@ -14,8 +19,8 @@ pub const OCCLUSION_THRESHOLD: f64 = 1e-2;
 /// Correspondences longer than this (pixels) are discarded.
 pub const MAX_FLOW_MAGNITUDE: f64 = 250.0;
 
-/// Which depths count as valid: finite, positive and, optionally, no farther than a limit
-/// (Sintel evaluations use 30 m).
+/// Which depths count: predictions must be finite and positive; ground truth must be too and,
+/// optionally, no farther than a limit.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DepthLimits {
     pub max_depth: Option<f32>,
@@ -26,9 +31,16 @@ impl DepthLimits {
         Self { max_depth }
     }
 
-    /// True for a finite, positive depth within the limit.
+    /// True for a usable predicted depth: finite and positive.
     #[inline]
-    pub fn accepts(&self, depth: f32) -> bool {
+    pub fn accepts_prediction(&self, depth: f32) -> bool {
+        is_valid_depth(depth)
+    }
+
+    /// True for a ground-truth depth inside the evaluation region: finite, positive and within
+    /// the limit.
+    #[inline]
+    pub fn accepts_truth(&self, depth: f32) -> bool {
         is_valid_depth(depth) && self.max_depth.is_none_or(|limit| depth <= limit)
     }
 }
@@ -56,10 +68,22 @@ pub fn flow_is_acceptable(dx: f32, dy: f32) -> bool {
 /// The occlusion mask of a pair: 1 where the correspondence `flow` (two channels, frame t's
 /// grid, pointing into frame t+1; non-finite = none) is acceptable, the warped colour of frame
 /// t+1 exists (its 2×2 support lies inside the image) and passes the colour test.
-pub fn occlusion_mask(colour_t: &Image<f32>, colour_next: &Image<f32>, flow: &Image<f32>) -> Image<u8> {
+pub fn occlusion_mask(
+    colour_t: &Image<f32>,
+    colour_next: &Image<f32>,
+    flow: &Image<f32>,
+) -> Image<u8> {
     assert_eq!(flow.channels(), 2, "a flow field has two channels");
-    assert_eq!(colour_t.size(), flow.size(), "colour and flow share frame t's grid");
-    assert_eq!(colour_t.channels(), colour_next.channels(), "both colours have the same channels");
+    assert_eq!(
+        colour_t.size(),
+        flow.size(),
+        "colour and flow share frame t's grid"
+    );
+    assert_eq!(
+        colour_t.channels(),
+        colour_next.channels(),
+        "both colours have the same channels"
+    );
     let (width, height) = flow.size();
     let mut mask = Image::new(width, height, 1);
     let mut warped = vec![0.0f32; colour_next.channels()];
@@ -91,8 +115,12 @@ mod tests {
         let limit = (100.0f64).ln() / 50.0;
         let just_inside = (limit * 0.99) as f32;
         let just_outside = (limit * 1.01) as f32;
-        assert!(colour_weight(&[0.5, 0.5, 0.5], &[0.5 + just_inside, 0.5, 0.5]) > OCCLUSION_THRESHOLD);
-        assert!(colour_weight(&[0.5, 0.5, 0.5], &[0.5 + just_outside, 0.5, 0.5]) < OCCLUSION_THRESHOLD);
+        assert!(
+            colour_weight(&[0.5, 0.5, 0.5], &[0.5 + just_inside, 0.5, 0.5]) > OCCLUSION_THRESHOLD
+        );
+        assert!(
+            colour_weight(&[0.5, 0.5, 0.5], &[0.5 + just_outside, 0.5, 0.5]) < OCCLUSION_THRESHOLD
+        );
         // The distance is Euclidean over channels, not per channel.
         let per_channel = just_inside / 3f32.sqrt() * 1.2;
         assert!(colour_weight(&[0.0; 3], &[per_channel; 3]) < OCCLUSION_THRESHOLD);
@@ -100,7 +128,9 @@ mod tests {
 
     #[test]
     fn mask_drops_occluded_long_and_outside_correspondences() {
-        let colour = Image::from_fn(8, 6, 3, |x, _, c| (x as f32 * 0.01 + c as f32 * 0.1).min(1.0));
+        let colour = Image::from_fn(8, 6, 3, |x, _, c| {
+            (x as f32 * 0.01 + c as f32 * 0.1).min(1.0)
+        });
         let mut next = colour.clone();
         // Pixel (4, 2) of frame t+1 turns bright: everything sampling it is occluded.
         next.pixel_mut(4, 2).copy_from_slice(&[1.0, 1.0, 1.0]);
@@ -121,9 +151,11 @@ mod tests {
     #[test]
     fn depth_limits() {
         let limits = DepthLimits::new(Some(30.0));
-        assert!(limits.accepts(30.0));
-        assert!(!limits.accepts(30.5));
-        assert!(!limits.accepts(0.0));
-        assert!(DepthLimits::default().accepts(1e6));
+        assert!(limits.accepts_truth(30.0));
+        assert!(!limits.accepts_truth(30.5));
+        assert!(!limits.accepts_truth(0.0));
+        assert!(limits.accepts_prediction(30.5));
+        assert!(!limits.accepts_prediction(f32::NAN));
+        assert!(DepthLimits::default().accepts_truth(1e6));
     }
 }

@@ -61,7 +61,10 @@ impl Default for TvL1Params {
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
 pub enum FlowError {
     #[error("optical flow needs two one-channel images of one size, got {a:?} and {b:?} (width, height, channels)")]
-    ShapeMismatch { a: (usize, usize, usize), b: (usize, usize, usize) },
+    ShapeMismatch {
+        a: (usize, usize, usize),
+        b: (usize, usize, usize),
+    },
     #[error("optical flow needs images of at least 4x4 pixels, got {width}x{height}")]
     TooSmall { width: usize, height: usize },
 }
@@ -87,7 +90,11 @@ struct Plane {
 
 impl Plane {
     fn filled(width: usize, height: usize, value: f32) -> Self {
-        Self { width, height, data: vec![value; width * height] }
+        Self {
+            width,
+            height,
+            data: vec![value; width * height],
+        }
     }
 
     #[inline]
@@ -114,7 +121,9 @@ impl Plane {
     /// Separable Gaussian blur with replicated borders.
     fn blurred(&self, sigma: f32) -> Plane {
         let radius = (3.0 * sigma).ceil() as isize;
-        let taps: Vec<f32> = (-radius..=radius).map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp()).collect();
+        let taps: Vec<f32> = (-radius..=radius)
+            .map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp())
+            .collect();
         let total: f32 = taps.iter().sum();
         let taps: Vec<f32> = taps.iter().map(|t| t / total).collect();
         let (w, h) = (self.width as isize, self.height as isize);
@@ -124,7 +133,12 @@ impl Plane {
                 let s: f32 = taps
                     .iter()
                     .enumerate()
-                    .map(|(k, t)| t * self.at((x + k as isize - radius).clamp(0, w - 1) as usize, y as usize))
+                    .map(|(k, t)| {
+                        t * self.at(
+                            (x + k as isize - radius).clamp(0, w - 1) as usize,
+                            y as usize,
+                        )
+                    })
                     .sum();
                 horizontal.data[(y * w + x) as usize] = s;
             }
@@ -135,7 +149,12 @@ impl Plane {
                 let s: f32 = taps
                     .iter()
                     .enumerate()
-                    .map(|(k, t)| t * horizontal.at(x as usize, (y + k as isize - radius).clamp(0, h - 1) as usize))
+                    .map(|(k, t)| {
+                        t * horizontal.at(
+                            x as usize,
+                            (y + k as isize - radius).clamp(0, h - 1) as usize,
+                        )
+                    })
                     .sum();
                 out.data[(y * w + x) as usize] = s;
             }
@@ -184,7 +203,10 @@ impl Plane {
                 let mut k = 0;
                 for dy in -1..=1 {
                     for dx in -1..=1 {
-                        window[k] = self.at((x + dx).clamp(0, w - 1) as usize, (y + dy).clamp(0, h - 1) as usize);
+                        window[k] = self.at(
+                            (x + dx).clamp(0, w - 1) as usize,
+                            (y + dy).clamp(0, h - 1) as usize,
+                        );
                         k += 1;
                     }
                 }
@@ -198,10 +220,17 @@ impl Plane {
 
 /// Estimates the forward flow from `first` to `second` (one channel each, values in [0, 1]);
 /// returns two channels `(Δx, Δy)` on `first`'s grid.
-pub fn estimate_flow(first: &Image<f32>, second: &Image<f32>, params: &TvL1Params) -> Result<Image<f32>, FlowError> {
+pub fn estimate_flow(
+    first: &Image<f32>,
+    second: &Image<f32>,
+    params: &TvL1Params,
+) -> Result<Image<f32>, FlowError> {
     let shape = |i: &Image<f32>| (i.width(), i.height(), i.channels());
     if shape(first) != shape(second) || first.channels() != 1 {
-        return Err(FlowError::ShapeMismatch { a: shape(first), b: shape(second) });
+        return Err(FlowError::ShapeMismatch {
+            a: shape(first),
+            b: shape(second),
+        });
     }
     let (width, height) = first.size();
     if width < 4 || height < 4 {
@@ -210,7 +239,11 @@ pub fn estimate_flow(first: &Image<f32>, second: &Image<f32>, params: &TvL1Param
     let as_plane = |i: &Image<f32>| Plane {
         width,
         height,
-        data: i.data().iter().map(|&v| if v.is_finite() { v * 255.0 } else { 0.0 }).collect(),
+        data: i
+            .data()
+            .iter()
+            .map(|&v| if v.is_finite() { v * 255.0 } else { 0.0 })
+            .collect(),
     };
     // A light pre-smoothing makes the gradients of the linearisation reliable.
     let pyramid = |image: Plane| -> Vec<Plane> {
@@ -267,7 +300,10 @@ fn solve_level(i0: &Plane, i1: &Plane, u: &mut [Plane; 2], params: &TvL1Params) 
     let lambda_theta = params.lambda * params.theta;
     let step = params.tau / params.theta;
     // Dual variables of the two flow components, (p_x, p_y) each.
-    let mut dual = [[vec![0.0f32; n], vec![0.0f32; n]], [vec![0.0f32; n], vec![0.0f32; n]]];
+    let mut dual = [
+        [vec![0.0f32; n], vec![0.0f32; n]],
+        [vec![0.0f32; n], vec![0.0f32; n]],
+    ];
     let mut v = [vec![0.0f32; n], vec![0.0f32; n]];
     for _ in 0..params.warps {
         // Linearise I1(x + u) around the current flow u0.
@@ -328,8 +364,16 @@ fn solve_level(i0: &Plane, i1: &Plane, u: &mut [Plane; 2], params: &TvL1Params) 
                 for y in 0..h {
                     for x in 0..w {
                         let i = y * w + x;
-                        let ux = if x + 1 < w { u[c].data[i + 1] - u[c].data[i] } else { 0.0 };
-                        let uy = if y + 1 < h { u[c].data[i + w] - u[c].data[i] } else { 0.0 };
+                        let ux = if x + 1 < w {
+                            u[c].data[i + 1] - u[c].data[i]
+                        } else {
+                            0.0
+                        };
+                        let uy = if y + 1 < h {
+                            u[c].data[i + w] - u[c].data[i]
+                        } else {
+                            0.0
+                        };
                         let norm = 1.0 + step * (ux * ux + uy * uy).sqrt();
                         px[i] = (px[i] + step * ux) / norm;
                         py[i] = (py[i] + step * uy) / norm;
@@ -375,7 +419,11 @@ mod tests {
             + 0.06 * (0.07 * x * 0.9 + 0.61 * y).sin()
     }
 
-    fn mean_endpoint_error(flow: &Image<f32>, truth: impl Fn(f64, f64) -> (f64, f64), margin: usize) -> f64 {
+    fn mean_endpoint_error(
+        flow: &Image<f32>,
+        truth: impl Fn(f64, f64) -> (f64, f64),
+        margin: usize,
+    ) -> f64 {
         let (w, h) = flow.size();
         let mut sum = 0.0;
         let mut count = 0;
@@ -394,7 +442,9 @@ mod tests {
         let (sx, sy) = (1.35, -0.6);
         let first = Image::from_fn(80, 64, 1, |x, y, _| texture(x as f64, y as f64) as f32);
         // The content moves by (sx, sy): I1(x) = I0(x − s).
-        let second = Image::from_fn(80, 64, 1, |x, y, _| texture(x as f64 - sx, y as f64 - sy) as f32);
+        let second = Image::from_fn(80, 64, 1, |x, y, _| {
+            texture(x as f64 - sx, y as f64 - sy) as f32
+        });
         let flow = estimate_flow(&first, &second, &TvL1Params::default()).unwrap();
         let error = mean_endpoint_error(&flow, |_, _| (sx, sy), 8);
         assert!(error < 0.1, "mean endpoint error {error}");
@@ -429,9 +479,18 @@ mod tests {
         let flow = estimate_flow(&image, &image, &TvL1Params::default()).unwrap();
         assert!(flow.data().iter().all(|v| v.abs() < 1e-3));
         let other = Image::filled(24, 32, 1, 0.0f32);
-        assert!(matches!(estimate_flow(&image, &other, &TvL1Params::default()), Err(FlowError::ShapeMismatch { .. })));
+        assert!(matches!(
+            estimate_flow(&image, &other, &TvL1Params::default()),
+            Err(FlowError::ShapeMismatch { .. })
+        ));
         let tiny = Image::filled(3, 3, 1, 0.0f32);
-        assert_eq!(estimate_flow(&tiny, &tiny, &TvL1Params::default()), Err(FlowError::TooSmall { width: 3, height: 3 }));
+        assert_eq!(
+            estimate_flow(&tiny, &tiny, &TvL1Params::default()),
+            Err(FlowError::TooSmall {
+                width: 3,
+                height: 3
+            })
+        );
         let rgb = Image::from_fn(2, 1, 3, |x, _, c| if c == 1 { x as f32 } else { 0.0 });
         assert!((to_grey(&rgb).get(1, 0, 0) - 0.587).abs() < 1e-6);
     }

@@ -98,10 +98,23 @@ impl SequenceFrames {
         let name = self.sequence.frame_name(index);
         let path = match candidates(dir, name).as_slice() {
             [path] => path.clone(),
-            [] => return Err(EvalError::MissingPrediction { dir: dir.clone(), frame: name.to_string() }),
+            [] => {
+                return Err(EvalError::MissingPrediction {
+                    dir: dir.clone(),
+                    frame: name.to_string(),
+                })
+            }
             several => {
-                let found = several.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ");
-                return Err(EvalError::AmbiguousPrediction { dir: dir.clone(), frame: name.to_string(), found });
+                let found = several
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                return Err(EvalError::AmbiguousPrediction {
+                    dir: dir.clone(),
+                    frame: name.to_string(),
+                    found,
+                });
             }
         };
         let depth = DepthFormat::from_path(&path)?.read(&path)?;
@@ -109,7 +122,14 @@ impl SequenceFrames {
             return Err(DataError::size_mismatch(&path, self.sequence.size(), depth.size()).into());
         }
         if depth.channels() != 1 {
-            return Err(DataError::unsupported(&path, format!("a depth map has one channel, this file has {}", depth.channels())).into());
+            return Err(DataError::unsupported(
+                &path,
+                format!(
+                    "a depth map has one channel, this file has {}",
+                    depth.channels()
+                ),
+            )
+            .into());
         }
         Ok(depth)
     }
@@ -135,7 +155,11 @@ impl FrameSource for SequenceFrames {
             colour: self.sequence.read_rgb(index)?,
             prediction: self.read_prediction(index)?,
             truth: self.read_truth(index)?,
-            flow: if last { None } else { self.sequence.read_flow(index)? },
+            flow: if last {
+                None
+            } else {
+                self.sequence.read_flow(index)?
+            },
             pose: *self.sequence.pose(index),
         })
     }

@@ -1,6 +1,7 @@
 //! Per-pixel accuracy against ground truth (SPEC §5). RAE, RMS, RMS(log) and δ1–3 pool every
 //! valid pixel of every frame; SD(L1) is the sample standard deviation (n − 1) over frames of
-//! each frame's mean L1 error. A pixel is valid where both prediction and ground truth are.
+//! each frame's mean L1 error. A pixel counts where the prediction is valid and the ground
+//! truth is valid and within the depth limit.
 
 use crate::masks::DepthLimits;
 use serde::{Deserialize, Serialize};
@@ -44,11 +45,20 @@ impl SpatialAccumulator {
 
     /// Adds one frame; returns how many of its pixels were valid. A frame with no valid pixel
     /// adds nothing (and no per-frame L1 value).
-    pub fn add_frame(&mut self, prediction: &DepthMap, truth: &DepthMap, limits: &DepthLimits) -> usize {
-        assert_eq!(prediction.size(), truth.size(), "prediction and ground truth share a grid");
+    pub fn add_frame(
+        &mut self,
+        prediction: &DepthMap,
+        truth: &DepthMap,
+        limits: &DepthLimits,
+    ) -> usize {
+        assert_eq!(
+            prediction.size(),
+            truth.size(),
+            "prediction and ground truth share a grid"
+        );
         let (mut count, mut l1) = (0usize, 0.0f64);
         for (&d, &g) in prediction.data().iter().zip(truth.data()) {
-            if !(limits.accepts(d) && limits.accepts(g)) {
+            if !(limits.accepts_prediction(d) && limits.accepts_truth(g)) {
                 continue;
             }
             let (d, g) = (d as f64, g as f64);
@@ -112,12 +122,23 @@ mod tests {
         let truth = Image::from_fn(8, 4, 1, |x, _, _| 1.0 + x as f32 * 0.5);
         let prediction = truth.map(|&g| g + 0.1);
         let mut acc = SpatialAccumulator::new();
-        assert_eq!(acc.add_frame(&prediction, &truth, &DepthLimits::default()), 32);
+        assert_eq!(
+            acc.add_frame(&prediction, &truth, &DepthLimits::default()),
+            32
+        );
         let m = acc.finish().unwrap();
         let expected_rae: f64 = (0..8).map(|x| 0.1 / (1.0 + x as f64 * 0.5)).sum::<f64>() / 8.0;
         assert!((m.rae - expected_rae).abs() < 1e-6);
         assert!((m.rms - 0.1).abs() < 1e-6);
-        let expected_log: f64 = ((0..8).map(|x| ((1.1 + x as f64 * 0.5) / (1.0 + x as f64 * 0.5)).ln().powi(2)).sum::<f64>() / 8.0).sqrt();
+        let expected_log: f64 = ((0..8)
+            .map(|x| {
+                ((1.1 + x as f64 * 0.5) / (1.0 + x as f64 * 0.5))
+                    .ln()
+                    .powi(2)
+            })
+            .sum::<f64>()
+            / 8.0)
+            .sqrt();
         assert!((m.rms_log - expected_log).abs() < 1e-6);
         assert_eq!((m.d1, m.d2, m.d3), (1.0, 1.0, 1.0));
         assert_eq!(m.sd_l1, None);
@@ -142,10 +163,23 @@ mod tests {
         let truth = Image::from_fn(4, 1, 1, |x, _, _| [1.0, 2.0, 40.0, 0.0][x]);
         let prediction = Image::from_fn(4, 1, 1, |x, _, _| [1.5, f32::NAN, 40.0, 3.0][x]);
         let mut acc = SpatialAccumulator::new();
-        assert_eq!(acc.add_frame(&prediction, &truth, &DepthLimits::new(Some(30.0))), 1);
+        assert_eq!(
+            acc.add_frame(&prediction, &truth, &DepthLimits::new(Some(30.0))),
+            1
+        );
+        // A far prediction is scored (and penalised) where the ground truth is near.
+        let near = Image::filled(1, 1, 1, 10.0f32);
+        let mut far = SpatialAccumulator::new();
+        let limits = DepthLimits::new(Some(30.0));
+        assert_eq!(far.add_frame(&near.map(|_| 50.0), &near, &limits), 1);
+        assert!((far.finish().unwrap().rms - 40.0).abs() < 1e-9);
         // A second frame with error 0.1 everywhere; pooling weighs pixels, not frames.
         let flat = Image::filled(4, 1, 1, 1.0f32);
-        acc.add_frame(&flat.map(|&d| d + 0.1), &flat, &DepthLimits::new(Some(30.0)));
+        acc.add_frame(
+            &flat.map(|&d| d + 0.1),
+            &flat,
+            &DepthLimits::new(Some(30.0)),
+        );
         let m = acc.finish().unwrap();
         assert_eq!(m.pixels, 5);
         assert!((m.rms - ((0.25 + 4.0 * 0.01) / 5.0f64).sqrt()).abs() < 1e-6);

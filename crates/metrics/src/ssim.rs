@@ -19,8 +19,13 @@ pub const DATA_RANGE: f64 = 1.0;
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
 pub enum SsimError {
     #[error("SSIM compares images of one shape, got {a:?} and {b:?} (width, height, channels)")]
-    ShapeMismatch { a: (usize, usize, usize), b: (usize, usize, usize) },
-    #[error("SSIM needs images of at least {WINDOW_SIZE}x{WINDOW_SIZE} pixels, got {width}x{height}")]
+    ShapeMismatch {
+        a: (usize, usize, usize),
+        b: (usize, usize, usize),
+    },
+    #[error(
+        "SSIM needs images of at least {WINDOW_SIZE}x{WINDOW_SIZE} pixels, got {width}x{height}"
+    )]
     TooSmall { width: usize, height: usize },
 }
 
@@ -42,7 +47,10 @@ pub fn gaussian_window() -> [f64; WINDOW_SIZE] {
 pub fn ssim(a: &Image<f32>, b: &Image<f32>) -> Result<f64, SsimError> {
     let shape = |i: &Image<f32>| (i.width(), i.height(), i.channels());
     if shape(a) != shape(b) {
-        return Err(SsimError::ShapeMismatch { a: shape(a), b: shape(b) });
+        return Err(SsimError::ShapeMismatch {
+            a: shape(a),
+            b: shape(b),
+        });
     }
     let (width, height) = a.size();
     if width < WINDOW_SIZE || height < WINDOW_SIZE {
@@ -51,8 +59,20 @@ pub fn ssim(a: &Image<f32>, b: &Image<f32>) -> Result<f64, SsimError> {
     let channels = a.channels();
     let total: f64 = (0..channels)
         .map(|c| {
-            let x: Vec<f64> = a.data().iter().skip(c).step_by(channels).map(|&v| v as f64).collect();
-            let y: Vec<f64> = b.data().iter().skip(c).step_by(channels).map(|&v| v as f64).collect();
+            let x: Vec<f64> = a
+                .data()
+                .iter()
+                .skip(c)
+                .step_by(channels)
+                .map(|&v| v as f64)
+                .collect();
+            let y: Vec<f64> = b
+                .data()
+                .iter()
+                .skip(c)
+                .step_by(channels)
+                .map(|&v| v as f64)
+                .collect();
             ssim_plane(&x, &y, width, height)
         })
         .sum();
@@ -64,7 +84,9 @@ fn ssim_plane(x: &[f64], y: &[f64], width: usize, height: usize) -> f64 {
     let c1 = (K1 * DATA_RANGE).powi(2);
     let c2 = (K2 * DATA_RANGE).powi(2);
     let window = gaussian_window();
-    let products = |f: &dyn Fn(f64, f64) -> f64| -> Vec<f64> { x.iter().zip(y).map(|(&p, &q)| f(p, q)).collect() };
+    let products = |f: &dyn Fn(f64, f64) -> f64| -> Vec<f64> {
+        x.iter().zip(y).map(|(&p, &q)| f(p, q)).collect()
+    };
     let mu_x = filter_valid(x, width, height, &window);
     let mu_y = filter_valid(y, width, height, &window);
     let xx = filter_valid(&products(&|p, _| p * p), width, height, &window);
@@ -85,14 +107,23 @@ fn ssim_plane(x: &[f64], y: &[f64], width: usize, height: usize) -> f64 {
 }
 
 /// Separable Gaussian filtering without padding: the output is `(W−10) × (H−10)`.
-fn filter_valid(plane: &[f64], width: usize, height: usize, window: &[f64; WINDOW_SIZE]) -> Vec<f64> {
+fn filter_valid(
+    plane: &[f64],
+    width: usize,
+    height: usize,
+    window: &[f64; WINDOW_SIZE],
+) -> Vec<f64> {
     let out_w = width + 1 - WINDOW_SIZE;
     let out_h = height + 1 - WINDOW_SIZE;
     let mut horizontal = vec![0.0; out_w * height];
     for y in 0..height {
         let row = &plane[y * width..(y + 1) * width];
         for x in 0..out_w {
-            horizontal[y * out_w + x] = window.iter().zip(&row[x..x + WINDOW_SIZE]).map(|(w, v)| w * v).sum();
+            horizontal[y * out_w + x] = window
+                .iter()
+                .zip(&row[x..x + WINDOW_SIZE])
+                .map(|(w, v)| w * v)
+                .sum();
         }
     }
     let mut out = vec![0.0; out_w * out_h];
@@ -134,9 +165,17 @@ mod tests {
     fn matches_a_hand_computation_on_an_11_by_11_image() {
         // On an 11×11 image the valid map is a single window, so SSIM is one evaluation of the
         // formula with Gaussian-weighted moments, which we compute here independently.
-        let a = plane(11, 11, |x, y| if x < 5 { 0.2 } else { 0.6 + 0.01 * y as f32 });
-        let b = plane(11, 11, |x, y| 0.3 + 0.02 * x as f32 + 0.005 * (y % 3) as f32);
-        let g: Vec<f64> = (0..11).map(|i| (-((i as f64 - 5.0).powi(2)) / 4.5).exp()).collect();
+        let a = plane(
+            11,
+            11,
+            |x, y| if x < 5 { 0.2 } else { 0.6 + 0.01 * y as f32 },
+        );
+        let b = plane(11, 11, |x, y| {
+            0.3 + 0.02 * x as f32 + 0.005 * (y % 3) as f32
+        });
+        let g: Vec<f64> = (0..11)
+            .map(|i| (-((i as f64 - 5.0).powi(2)) / 4.5).exp())
+            .collect();
         let norm: f64 = g.iter().sum::<f64>().powi(2);
         let (mut mx, mut my, mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
         for y in 0..11 {
@@ -152,7 +191,8 @@ mod tests {
         }
         let (vx, vy, cov) = (sxx - mx * mx, syy - my * my, sxy - mx * my);
         let (c1, c2) = (1e-4, 9e-4);
-        let expected = (2.0 * mx * my + c1) / (mx * mx + my * my + c1) * (2.0 * cov + c2) / (vx + vy + c2);
+        let expected =
+            (2.0 * mx * my + c1) / (mx * mx + my * my + c1) * (2.0 * cov + c2) / (vx + vy + c2);
         assert!(expected > 0.0 && expected < 0.99);
         assert!((ssim(&a, &b).unwrap() - expected).abs() < 1e-9);
     }
@@ -184,8 +224,17 @@ mod tests {
     #[test]
     fn bad_shapes_are_errors() {
         let small = plane(10, 20, |_, _| 0.0);
-        assert_eq!(ssim(&small, &small), Err(SsimError::TooSmall { width: 10, height: 20 }));
+        assert_eq!(
+            ssim(&small, &small),
+            Err(SsimError::TooSmall {
+                width: 10,
+                height: 20
+            })
+        );
         let other = plane(20, 10, |_, _| 0.0);
-        assert!(matches!(ssim(&small, &other), Err(SsimError::ShapeMismatch { .. })));
+        assert!(matches!(
+            ssim(&small, &other),
+            Err(SsimError::ShapeMismatch { .. })
+        ));
     }
 }

@@ -33,7 +33,13 @@ fn label(key: &str, higher_is_better: bool) -> String {
 /// A table for people: one row per prediction, one column per metric; later rows get a second
 /// line with their percentage change against the first.
 pub fn format_table(reports: &[NamedReport]) -> String {
-    let name_width = reports.iter().map(|r| r.name.chars().count()).max().unwrap_or(0).max(10) + 2;
+    let name_width = reports
+        .iter()
+        .map(|r| r.name.chars().count())
+        .max()
+        .unwrap_or(0)
+        .max(10)
+        + 2;
     let column = 10;
     let mut out = String::new();
     let _ = write!(out, "{:<name_width$}", "prediction");
@@ -54,7 +60,8 @@ pub fn format_table(reports: &[NamedReport]) -> String {
             for (key, _) in METRICS {
                 let value = named.report.metric(key).expect("METRICS keys are metrics");
                 let base = base.report.metric(key).expect("METRICS keys are metrics");
-                let text = percentage_change(value, base).map_or("n/a".to_string(), |p| format!("{p:+.1}%"));
+                let text = percentage_change(value, base)
+                    .map_or("n/a".to_string(), |p| format!("{p:+.1}%"));
                 let _ = write!(out, "{text:>column$}");
             }
             out.push('\n');
@@ -68,7 +75,10 @@ pub fn format_table(reports: &[NamedReport]) -> String {
             first.report.flow_source,
             first.report.tcm_flow,
             first.report.alignment,
-            first.report.max_depth.map_or(String::new(), |m| format!("; max depth {m} m")),
+            first
+                .report
+                .max_depth
+                .map_or(String::new(), |m| format!("; max depth {m} m")),
         );
     }
     out
@@ -95,14 +105,25 @@ pub fn format_csv(reports: &[NamedReport]) -> String {
     for named in reports {
         let r = &named.report;
         let mut row = vec![quote(&named.name), r.frames.to_string()];
-        row.extend(METRICS.iter().map(|(k, _)| format!("{}", r.metric(k).expect("a metric"))));
-        row.extend([quote(&r.flow_source), quote(&r.tcm_flow), quote(&r.alignment)]);
+        row.extend(
+            METRICS
+                .iter()
+                .map(|(k, _)| format!("{}", r.metric(k).expect("a metric"))),
+        );
+        row.extend([
+            quote(&r.flow_source),
+            quote(&r.tcm_flow),
+            quote(&r.alignment),
+        ]);
         row.push(r.max_depth.map_or(String::new(), |m| m.to_string()));
         if compare {
             let base = &reports[0].report;
             row.extend(METRICS.iter().map(|(k, _)| {
-                percentage_change(r.metric(k).expect("a metric"), base.metric(k).expect("a metric"))
-                    .map_or(String::new(), |p| format!("{p}"))
+                percentage_change(
+                    r.metric(k).expect("a metric"),
+                    base.metric(k).expect("a metric"),
+                )
+                .map_or(String::new(), |p| format!("{p}"))
             }));
         }
         out.push_str(&row.join(","));
@@ -127,7 +148,10 @@ pub fn format_json(reports: &[NamedReport]) -> serde_json::Result<String> {
                     .iter()
                     .map(|(k, _)| {
                         let v = named.report.metric(k).expect("a metric");
-                        (*k, percentage_change(v, reports[0].report.metric(k).expect("a metric")))
+                        (
+                            *k,
+                            percentage_change(v, reports[0].report.metric(k).expect("a metric")),
+                        )
                     })
                     .collect();
                 value["change_pct"] = serde_json::to_value(change)?;
@@ -166,8 +190,14 @@ mod tests {
 
     fn two() -> Vec<NamedReport> {
         vec![
-            NamedReport { name: "input".into(), report: report(0.2, 0.5) },
-            NamedReport { name: "fused, v2".into(), report: report(0.1, 0.6) },
+            NamedReport {
+                name: "input".into(),
+                report: report(0.2, 0.5),
+            },
+            NamedReport {
+                name: "fused, v2".into(),
+                report: report(0.1, 0.6),
+            },
         ]
     }
 
@@ -176,7 +206,10 @@ mod tests {
         assert_eq!(percentage_change(0.1, 0.2), Some(-50.0));
         assert_eq!(percentage_change(1.0, 0.0), None);
         let table = format_table(&two());
-        assert!(table.contains("-50.0%") && table.contains("+20.0%"), "{table}");
+        assert!(
+            table.contains("-50.0%") && table.contains("+20.0%"),
+            "{table}"
+        );
         assert!(table.contains("OPW↓") && table.contains("δ1↑") && table.contains("n/a"));
         assert!(table.contains("8 frames; OPW/RTC flow: ground-truth; TCM flow: TV-L1"));
     }

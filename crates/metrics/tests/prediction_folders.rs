@@ -2,8 +2,8 @@
 
 use std::path::Path;
 use tcod_data::formats::npy::write_npy;
-use tcod_data::sequence::{FrameData, SequenceWriter};
 use tcod_data::formats::DepthFormat;
+use tcod_data::sequence::{FrameData, SequenceWriter};
 use tcod_geometry::{Image, Intrinsics, Pose};
 use tcod_metrics::evaluate::{evaluate, EvalError, EvalOptions};
 use tcod_metrics::source::{Prediction, SequenceFrames};
@@ -12,7 +12,9 @@ const W: usize = 24;
 const H: usize = 16;
 
 fn truth(t: usize) -> Image<f32> {
-    Image::from_fn(W, H, 1, |x, y, _| 2.0 + 0.02 * x as f32 + 0.01 * (y + t) as f32)
+    Image::from_fn(W, H, 1, |x, y, _| {
+        2.0 + 0.02 * x as f32 + 0.01 * (y + t) as f32
+    })
 }
 
 /// A three-frame sequence with ground truth and a prediction folder `pred/depth` holding the
@@ -24,13 +26,25 @@ fn fixture(root: &Path) {
         let rgb = Image::from_fn(W, H, 3, |x, y, c| ((x * 3 + y * 5 + c) % 7) as f32 / 7.0);
         let gt = truth(t);
         writer
-            .write_frame(FrameData { name: &format!("f{t}"), pose: Pose::identity(), rgb: &rgb, depth: &gt, gt: Some(&gt), flow: None, dynamic: None })
+            .write_frame(FrameData {
+                name: &format!("f{t}"),
+                pose: Pose::identity(),
+                rgb: &rgb,
+                depth: &gt,
+                gt: Some(&gt),
+                flow: None,
+                dynamic: None,
+            })
             .unwrap();
     }
     writer.finish().unwrap();
     std::fs::create_dir_all(root.join("pred/depth")).unwrap();
     for t in 0..3 {
-        write_npy(root.join(format!("pred/depth/f{t}.npy")), &truth(t).map(|&g| g + 0.1)).unwrap();
+        write_npy(
+            root.join(format!("pred/depth/f{t}.npy")),
+            &truth(t).map(|&g| g + 0.1),
+        )
+        .unwrap();
     }
 }
 
@@ -39,13 +53,19 @@ fn a_folder_or_its_depth_subfolder_is_scored() {
     let dir = tempfile::tempdir().unwrap();
     fixture(dir.path());
     for folder in [dir.path().join("pred"), dir.path().join("pred/depth")] {
-        let source = SequenceFrames::open(&dir.path().join("seq"), Prediction::Folder(folder)).unwrap();
+        let source =
+            SequenceFrames::open(&dir.path().join("seq"), Prediction::Folder(folder)).unwrap();
         let report = evaluate(&source, &EvalOptions::default(), &mut |_, _| {}).unwrap();
         assert!((report.rms - 0.1).abs() < 1e-5, "{report:?}");
         assert_eq!(report.flow_source, "estimated (TV-L1)");
     }
     let input = SequenceFrames::open(&dir.path().join("seq"), Prediction::Input).unwrap();
-    assert_eq!(evaluate(&input, &EvalOptions::default(), &mut |_, _| {}).unwrap().rms, 0.0);
+    assert_eq!(
+        evaluate(&input, &EvalOptions::default(), &mut |_, _| {})
+            .unwrap()
+            .rms,
+        0.0
+    );
 }
 
 #[test]
@@ -56,19 +76,37 @@ fn missing_and_misshapen_frames_name_the_culprit() {
     std::fs::remove_file(dir.path().join("pred/depth/f1.npy")).unwrap();
     let source = SequenceFrames::open(&seq, Prediction::Folder(dir.path().join("pred"))).unwrap();
     let error = evaluate(&source, &EvalOptions::default(), &mut |_, _| {}).unwrap_err();
-    assert!(matches!(&error, EvalError::MissingPrediction { frame, .. } if frame == "f1"), "{error}");
+    assert!(
+        matches!(&error, EvalError::MissingPrediction { frame, .. } if frame == "f1"),
+        "{error}"
+    );
     assert!(error.to_string().contains("f1.npy"));
 
-    write_npy(dir.path().join("pred/depth/f1.npy"), &Image::filled(W + 1, H, 1, 1.0f32)).unwrap();
+    write_npy(
+        dir.path().join("pred/depth/f1.npy"),
+        &Image::filled(W + 1, H, 1, 1.0f32),
+    )
+    .unwrap();
     let error = evaluate(&source, &EvalOptions::default(), &mut |_, _| {}).unwrap_err();
     let message = error.to_string();
-    assert!(message.contains("f1.npy") && message.contains("25x16"), "{message}");
+    assert!(
+        message.contains("f1.npy") && message.contains("25x16"),
+        "{message}"
+    );
 
     write_npy(dir.path().join("pred/depth/f1.exr.npy"), &truth(1)).unwrap();
-    std::fs::copy(dir.path().join("pred/depth/f0.npy"), dir.path().join("pred/depth/f0.png")).unwrap();
+    std::fs::copy(
+        dir.path().join("pred/depth/f0.npy"),
+        dir.path().join("pred/depth/f0.png"),
+    )
+    .unwrap();
     let error = evaluate(&source, &EvalOptions::default(), &mut |_, _| {}).unwrap_err();
-    assert!(matches!(&error, EvalError::AmbiguousPrediction { frame, .. } if frame == "f0"), "{error}");
+    assert!(
+        matches!(&error, EvalError::AmbiguousPrediction { frame, .. } if frame == "f0"),
+        "{error}"
+    );
 
-    let missing = SequenceFrames::open(&seq, Prediction::Folder(dir.path().join("nowhere"))).unwrap_err();
+    let missing =
+        SequenceFrames::open(&seq, Prediction::Folder(dir.path().join("nowhere"))).unwrap_err();
     assert!(missing.to_string().contains("nowhere"), "{missing}");
 }

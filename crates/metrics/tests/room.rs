@@ -17,9 +17,13 @@ fn room_matches_the_reference_values() {
         eprintln!("note: ../shared/reference/metrics is absent; skipping the acceptance test");
         return;
     };
-    let expected: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("expected.json")).unwrap()).unwrap();
+    let expected: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("expected.json")).unwrap()).unwrap();
     let source = SequenceFrames::open(&dir.join("room"), Prediction::Input).unwrap();
-    assert_eq!(source.frame_count() as u64, expected["frames"].as_u64().unwrap());
+    assert_eq!(
+        source.frame_count() as u64,
+        expected["frames"].as_u64().unwrap()
+    );
     let report = evaluate(&source, &EvalOptions::default(), &mut |_, _| {}).unwrap();
     assert_eq!(report.flow_source, "ground-truth");
     let temporal = ["opw", "sc", "rtc", "tcc"];
@@ -45,7 +49,8 @@ fn ground_truth_scored_as_a_prediction_is_perfect() {
         eprintln!("note: ../shared/reference/metrics is absent; skipping");
         return;
     };
-    let source = SequenceFrames::open(&dir.join("room"), Prediction::Folder(dir.join("room/gt"))).unwrap();
+    let source =
+        SequenceFrames::open(&dir.join("room"), Prediction::Folder(dir.join("room/gt"))).unwrap();
     let report = evaluate(&source, &EvalOptions::default(), &mut |_, _| {}).unwrap();
     assert_eq!((report.rae, report.rms, report.d1), (0.0, 0.0, 1.0));
     assert!((report.tcc - 1.0).abs() < 1e-9 && (report.tcm - 1.0).abs() < 1e-9);
@@ -53,5 +58,8 @@ fn ground_truth_scored_as_a_prediction_is_perfect() {
     // point's z) leaves a floor even for exact depth; the noisy estimate sits well above it.
     let input = SequenceFrames::open(&dir.join("room"), Prediction::Input).unwrap();
     let noisy = evaluate(&input, &EvalOptions::default(), &mut |_, _| {}).unwrap();
-    assert!(report.opw < 0.8 * noisy.opw && report.rtc > noisy.rtc, "{report:?} vs {noisy:?}");
+    assert!(
+        report.opw < 0.8 * noisy.opw && report.rtc > noisy.rtc,
+        "{report:?} vs {noisy:?}"
+    );
 }

@@ -80,28 +80,56 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(limit) = args.max_depth {
-        anyhow::ensure!(limit.is_finite() && limit > 0.0, "--max-depth must be a positive number of metres, got {limit}");
+        anyhow::ensure!(
+            limit.is_finite() && limit > 0.0,
+            "--max-depth must be a positive number of metres, got {limit}"
+        );
     }
     let options = EvalOptions {
         alignment: args.align.into(),
         limits: DepthLimits::new(args.max_depth),
         ..EvalOptions::default()
     };
-    let first = args.pred.clone().map_or(Prediction::Input, Prediction::Folder);
-    let predictions: Vec<Prediction> = std::iter::once(first).chain(args.compare.iter().cloned().map(Prediction::Folder)).collect();
+    let first = args
+        .pred
+        .clone()
+        .map_or(Prediction::Input, Prediction::Folder);
+    let predictions: Vec<Prediction> = std::iter::once(first)
+        .chain(args.compare.iter().cloned().map(Prediction::Folder))
+        .collect();
     let mut reports = Vec::with_capacity(predictions.len());
     for prediction in &predictions {
-        let source = SequenceFrames::open(&args.sequence, prediction.clone())
-            .with_context(|| format!("opening {} with prediction {}", args.sequence.display(), prediction.describe()))?;
+        let source =
+            SequenceFrames::open(&args.sequence, prediction.clone()).with_context(|| {
+                format!(
+                    "opening {} with prediction {}",
+                    args.sequence.display(),
+                    prediction.describe()
+                )
+            })?;
         let progress = progress_bar(source.frame_count() as u64, &prediction.describe());
-        let report = evaluate(&source, &options, &mut |done, _| progress.set_position(done as u64))
-            .with_context(|| format!("scoring {} on {}", prediction.describe(), args.sequence.display()))?;
+        let report = evaluate(&source, &options, &mut |done, _| {
+            progress.set_position(done as u64)
+        })
+        .with_context(|| {
+            format!(
+                "scoring {} on {}",
+                prediction.describe(),
+                args.sequence.display()
+            )
+        })?;
         progress.finish_and_clear();
-        reports.push(NamedReport { name: prediction.describe(), report });
+        reports.push(NamedReport {
+            name: prediction.describe(),
+            report,
+        });
     }
     if let (Some(row), Some(out)) = (args.epi_row, &args.epi_out) {
         // The output panel shows --pred, else the first --compare folder, else the input.
-        let shown = predictions.get(1).filter(|_| args.pred.is_none()).unwrap_or(&predictions[0]);
+        let shown = predictions
+            .get(1)
+            .filter(|_| args.pred.is_none())
+            .unwrap_or(&predictions[0]);
         write_epi(&args, shown, row, out, &options)?;
         eprintln!("EPI picture of row {row} written to {}", out.display());
     }
@@ -126,7 +154,13 @@ fn progress_bar(frames: u64, what: &str) -> ProgressBar {
 }
 
 /// The EPI picture of `row`: input depth, the (aligned) prediction and the ground truth.
-fn write_epi(args: &Args, prediction: &Prediction, row: usize, out: &std::path::Path, options: &EvalOptions) -> anyhow::Result<()> {
+fn write_epi(
+    args: &Args,
+    prediction: &Prediction,
+    row: usize,
+    out: &std::path::Path,
+    options: &EvalOptions,
+) -> anyhow::Result<()> {
     let source = SequenceFrames::open(&args.sequence, prediction.clone())
         .with_context(|| format!("opening {}", args.sequence.display()))?;
     let mut slices = EpiSlices::new(row);
@@ -136,9 +170,13 @@ fn write_epi(args: &Args, prediction: &Prediction, row: usize, out: &std::path::
         let predicted = source.read_prediction(index)?;
         let (output, _) = align_to_truth(&predicted, &truth, options.alignment, &options.limits)
             .with_context(|| format!("aligning frame {index} for the EPI picture"))?;
-        slices.push(&input, &output, &truth).context("collecting the EPI slices")?;
+        slices
+            .push(&input, &output, &truth)
+            .context("collecting the EPI slices")?;
     }
-    let picture = slices.render(args.epi_rows_per_frame).context("rendering the EPI picture")?;
+    let picture = slices
+        .render(args.epi_rows_per_frame)
+        .context("rendering the EPI picture")?;
     write_png(out, &picture)?;
     Ok(())
 }
