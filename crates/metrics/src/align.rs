@@ -5,6 +5,7 @@
 
 use crate::masks::DepthLimits;
 use serde::{Deserialize, Serialize};
+use tcod_geometry::alignment::{fit_scale, fit_scale_shift};
 use tcod_geometry::DepthMap;
 
 /// How predictions are aligned to the ground truth before scoring.
@@ -38,7 +39,9 @@ impl std::str::FromStr for Alignment {
             "none" => Ok(Alignment::None),
             "scale" => Ok(Alignment::Scale),
             "scale-shift" => Ok(Alignment::ScaleShift),
-            other => Err(format!("unknown alignment `{other}` (expected none, scale or scale-shift)")),
+            other => Err(format!(
+                "unknown alignment `{other}` (expected none, scale or scale-shift)"
+            )),
         }
     }
 }
@@ -55,51 +58,53 @@ pub struct InverseDepthFit {
 pub enum AlignError {
     #[error("alignment needs {needed} pixels where prediction and ground truth are both valid, found {found}")]
     TooFewPixels { needed: usize, found: usize },
-    #[error("alignment is degenerate: the prediction's inverse depth is constant over the valid pixels")]
+    #[error("alignment is degenerate: the prediction's inverse depth is constant (or zero) over the valid pixels")]
     Degenerate,
 }
 
-/// Fits the alignment of `prediction` to `truth` over pixels where both are valid.
+/// Fits the alignment of `prediction` to `truth` over pixels where both are valid (the least
+/// squares itself is `tcod_geometry::alignment`'s).
 pub fn fit_inverse_depth(
     prediction: &DepthMap,
     truth: &DepthMap,
     mode: Alignment,
     limits: &DepthLimits,
 ) -> Result<InverseDepthFit, AlignError> {
-    assert_eq!(prediction.size(), truth.size(), "prediction and ground truth share a grid");
-    // Sums of the normal equations of min Σ (s·x + b − y)², x = 1/d, y = 1/g.
-    let (mut n, mut sx, mut sy, mut sxx, mut sxy) = (0usize, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
-    for (&d, &g) in prediction.data().iter().zip(truth.data()) {
-        if !(limits.accepts(d) && limits.accepts(g)) {
-            continue;
-        }
-        let (x, y) = (1.0 / d as f64, 1.0 / g as f64);
-        n += 1;
-        sx += x;
-        sy += y;
-        sxx += x * x;
-        sxy += x * y;
-    }
+    assert_eq!(
+        prediction.size(),
+        truth.size(),
+        "prediction and ground truth share a grid"
+    );
+    let inverse = |map: &DepthMap| -> Vec<f32> { map.data().iter().map(|&d| 1.0 / d).collect() };
+    let mask: Vec<bool> = prediction
+        .data()
+        .iter()
+        .zip(truth.data())
+        .map(|(&d, &g)| limits.accepts_prediction(d) && limits.accepts_truth(g))
+        .collect();
+    let found = mask.iter().filter(|&&m| m).count();
+    let (x, y) = (inverse(prediction), inverse(truth));
     match mode {
-        Alignment::None => Ok(InverseDepthFit { scale: 1.0, shift: 0.0 }),
+        Alignment::None => Ok(InverseDepthFit {
+            scale: 1.0,
+            shift: 0.0,
+        }),
         Alignment::Scale => {
-            if n < 1 {
-                return Err(AlignError::TooFewPixels { needed: 1, found: n });
+            if found < 1 {
+                return Err(AlignError::TooFewPixels { needed: 1, found });
             }
-            Ok(InverseDepthFit { scale: sxy / sxx, shift: 0.0 })
+            let scale = fit_scale(&x, &y, &mask).ok_or(AlignError::Degenerate)?;
+            Ok(InverseDepthFit { scale, shift: 0.0 })
         }
         Alignment::ScaleShift => {
-            if n < 2 {
-                return Err(AlignError::TooFewPixels { needed: 2, found: n });
+            if found < 2 {
+                return Err(AlignError::TooFewPixels { needed: 2, found });
             }
-            let nf = n as f64;
-            let determinant = nf * sxx - sx * sx;
-            if determinant.abs() <= 1e-12 * nf * sxx {
-                return Err(AlignError::Degenerate);
-            }
-            let scale = (nf * sxy - sx * sy) / determinant;
-            let shift = (sy - scale * sx) / nf;
-            Ok(InverseDepthFit { scale, shift })
+            let fit = fit_scale_shift(&x, &y, &mask).ok_or(AlignError::Degenerate)?;
+            Ok(InverseDepthFit {
+                scale: fit.scale,
+                shift: fit.shift,
+            })
         }
     }
 }
@@ -127,7 +132,13 @@ pub fn align_to_truth(
     limits: &DepthLimits,
 ) -> Result<(DepthMap, InverseDepthFit), AlignError> {
     if mode == Alignment::None {
-        return Ok((prediction.clone(), InverseDepthFit { scale: 1.0, shift: 0.0 }));
+        return Ok((
+            prediction.clone(),
+            InverseDepthFit {
+                scale: 1.0,
+                shift: 0.0,
+            },
+        ));
     }
     let fit = fit_inverse_depth(prediction, truth, mode, limits)?;
     Ok((apply_inverse_depth_fit(prediction, &fit), fit))
@@ -148,8 +159,12 @@ mod tests {
         // 1/d = (1/g − 0.05) / 2.5, i.e. the truth is s = 2.5, b = 0.05 away.
         let mut d = g.map(|&g| (1.0 / ((1.0 / g as f64 - 0.05) / 2.5)) as f32);
         d.set(0, 0, 0, 0.0); // a hole does not disturb the fit
-        let (aligned, fit) = align_to_truth(&d, &g, Alignment::ScaleShift, &DepthLimits::default()).unwrap();
-        assert!((fit.scale - 2.5).abs() < 1e-4 && (fit.shift - 0.05).abs() < 1e-5, "{fit:?}");
+        let (aligned, fit) =
+            align_to_truth(&d, &g, Alignment::ScaleShift, &DepthLimits::default()).unwrap();
+        assert!(
+            (fit.scale - 2.5).abs() < 1e-4 && (fit.shift - 0.05).abs() < 1e-5,
+            "{fit:?}"
+        );
         assert_eq!(aligned.get(0, 0, 0), 0.0);
         for i in 1..g.pixel_count() {
             assert!((aligned.data()[i] - g.data()[i]).abs() < 1e-4);
@@ -170,13 +185,22 @@ mod tests {
     fn degenerate_inputs_are_errors() {
         let g = truth();
         let flat = Image::filled(12, 9, 1, 3.0f32);
-        assert_eq!(fit_inverse_depth(&flat, &g, Alignment::ScaleShift, &DepthLimits::default()), Err(AlignError::Degenerate));
+        assert_eq!(
+            fit_inverse_depth(&flat, &g, Alignment::ScaleShift, &DepthLimits::default()),
+            Err(AlignError::Degenerate)
+        );
         let empty = Image::filled(12, 9, 1, 0.0f32);
         assert_eq!(
             fit_inverse_depth(&empty, &g, Alignment::Scale, &DepthLimits::default()),
-            Err(AlignError::TooFewPixels { needed: 1, found: 0 })
+            Err(AlignError::TooFewPixels {
+                needed: 1,
+                found: 0
+            })
         );
-        assert_eq!("scale-shift".parse::<Alignment>(), Ok(Alignment::ScaleShift));
+        assert_eq!(
+            "scale-shift".parse::<Alignment>(),
+            Ok(Alignment::ScaleShift)
+        );
         assert!("affine".parse::<Alignment>().is_err());
     }
 }
