@@ -37,11 +37,23 @@ pub enum DepthFormatArg {
     Png,
 }
 
-/// Generate ray-cast sequences (textured room, moving boxes, spheres and cylinders) in the native
-/// format: rgb/, depth/ (a simulated estimate), gt/ (exact z-depth), flow/ (forward flow t→t+1,
-/// occluded or out-of-view pixels written as 1e10 = unknown) and dynamic/ (moving-object mask),
-/// one folder per sequence under --out. The same options always give identical files.
+/// What each sequence folder holds, shown after `--help`.
+const LAYOUT: &str = "\
+Each sequence goes to <out>/<preset>_<iiii>/ (SPEC §4 native format): a textured room with moving \
+boxes, spheres and cylinders, ray cast exactly.
+  sequence.json   size, intrinsics (fx = 0.8·width), world-to-camera poses (OpenCV axes)
+  rgb/            8-bit colour, anti-aliased (--samples² rays per pixel)
+  depth/          the simulated estimate (--estimator), metres, 0 = hole
+  gt/             exact z-depth, metres
+  flow/           forward flow t→t+1 in pixels (.flo; none for the last frame); pixels whose point
+                  is occluded or leaves the view in frame t+1 hold 1e10 (Middlebury's unknown)
+  dynamic/        255 where the pixel's 3-D point moves between t and t+1, else 0
+With --stereo the right camera (0.1 m along the left camera's x axis) is a second sequence \
+<name>_right/. The same options always give identical files. Existing non-empty sequence \
+folders are never overwritten.";
+
 #[derive(clap::Args)]
+#[command(after_long_help = LAYOUT)]
 pub struct Args {
     /// Folder to write into (created when missing); sequence i goes to <out>/<preset>_<iiii>/.
     #[arg(long)]
