@@ -3,7 +3,7 @@
 
 use crate::masks::{occlusion_mask, DepthLimits};
 use crate::ssim::{ssim, SsimError};
-use nalgebra::Vector3;
+use tcod_geometry::flow::rigid_flow;
 use tcod_geometry::sampling::sample_depth;
 use tcod_geometry::{DepthMap, Image, Intrinsics, Pose};
 
@@ -81,32 +81,20 @@ pub fn warp_consistency(
 }
 
 /// The correspondence field that `depth_t` and the poses imply: pixel x of frame t lifted to
-/// 3-D with its own depth and projected into frame t+1, as a displacement (two channels, NaN
-/// where the depth is invalid or the point falls behind the next camera). SC is OPW with this
-/// field in place of the optical flow.
+/// 3-D with its own depth and projected into frame t+1 (`tcod_geometry::flow::rigid_flow`), as
+/// a displacement with NaN where the depth is invalid or the point falls behind the next
+/// camera, so the masks drop those pixels. SC is OPW with this field in place of the flow.
 pub fn pose_induced_flow(
     depth_t: &DepthMap,
     intrinsics: &Intrinsics,
     pose_t: &Pose,
     pose_next: &Pose,
 ) -> Image<f32> {
-    let (width, height) = depth_t.size();
-    let relative = pose_t.relative_to(pose_next);
-    let mut flow = Image::filled(width, height, 2, f32::NAN);
-    for y in 0..height {
-        for x in 0..width {
-            let z = depth_t.get(x, y, 0);
-            if !tcod_geometry::is_valid_depth(z) {
-                continue;
-            }
-            let camera_t = intrinsics.unproject(x as f64, y as f64, z as f64);
-            let camera_next = (relative * camera_t.push(1.0)).xyz();
-            if let Some((u, v, _)) =
-                intrinsics.project(&Vector3::new(camera_next.x, camera_next.y, camera_next.z))
-            {
-                flow.set(x, y, 0, (u - x as f64) as f32);
-                flow.set(x, y, 1, (v - y as f64) as f32);
-            }
+    let rigid = rigid_flow(depth_t, intrinsics, pose_t, intrinsics, pose_next);
+    let mut flow = rigid.flow;
+    for (pixel, &valid) in flow.data_mut().chunks_mut(2).zip(rigid.valid.data()) {
+        if valid == 0 {
+            pixel.fill(f32::NAN);
         }
     }
     flow
@@ -311,7 +299,7 @@ mod tests {
         let depth = Image::filled(24, 16, 1, 2.0f32);
         let next = Pose::from_rotation_translation(
             nalgebra::Matrix3::identity(),
-            Vector3::new(-0.1, 0.0, 0.0),
+            nalgebra::Vector3::new(-0.1, 0.0, 0.0),
         );
         let flow = pose_induced_flow(&depth, &k, &Pose::identity(), &next);
         for y in 0..16 {
