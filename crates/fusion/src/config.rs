@@ -195,7 +195,7 @@ impl FusionConfig {
         if !(self.z_near.is_finite() && self.z_near > 0.0) {
             return Err(invalid("z_near", self.z_near, "must be finite and > 0"));
         }
-        if !(self.z_far > self.z_near) {
+        if self.z_far.is_nan() || self.z_far <= self.z_near {
             return Err(invalid("z_far", self.z_far, "must be greater than z_near"));
         }
         if let Some(r) = self.background_ratio {
@@ -280,11 +280,16 @@ mod tests {
 
     #[test]
     fn toml_round_trips_and_partial_files_take_defaults() {
-        let mut c = FusionConfig::default();
-        c.no_global_pc = true;
-        c.median_outlier_filter = false;
-        c.background_ratio = Some(0.2);
-        c.scale_alignment.enabled = true;
+        let c = FusionConfig {
+            no_global_pc: true,
+            median_outlier_filter: false,
+            background_ratio: Some(0.2),
+            scale_alignment: ScaleAlignmentConfig {
+                enabled: true,
+                ..ScaleAlignmentConfig::default()
+            },
+            ..FusionConfig::default()
+        };
         let back = FusionConfig::from_toml_str(&c.to_toml_string()).unwrap();
         assert_eq!(back, c);
         let partial = FusionConfig::from_toml_str("max_confidence = 7.0\n").unwrap();

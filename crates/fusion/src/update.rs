@@ -135,7 +135,7 @@ pub fn replace_with_frame(
             continue;
         }
         let rho = (inputs.beta.data()[i] + inputs.gamma.data()[i]).min(config.max_confidence);
-        if !(rho >= config.min_point_confidence) {
+        if rho.is_nan() || rho < config.min_point_confidence {
             continue;
         }
         let (x, y) = (i % width, i / width);
@@ -162,11 +162,11 @@ fn insert_new_points(
             continue;
         }
         let dynamic = inputs.alpha.data()[i] >= config.static_alpha_threshold;
-        if !(dynamic || !covered[i]) {
+        if !dynamic && covered[i] {
             continue;
         }
         let rho = inputs.gamma.data()[i].min(config.max_confidence);
-        if !(rho >= config.min_point_confidence) {
+        if rho.is_nan() || rho < config.min_point_confidence {
             continue;
         }
         let (x, y) = (i % width, i / width);
@@ -196,7 +196,8 @@ fn observe_at(inputs: &UpdateInputs, u: f64, v: f64, threshold: f32) -> Option<O
     let u = u.clamp(0.0, (width - 1) as f64);
     let v = v.clamp(0.0, (height - 1) as f64);
     let mut sample = [0.0f32; 3];
-    if !sample_into(inputs.alpha, u, v, &mut sample) || !(sample[0] < threshold) {
+    if !sample_into(inputs.alpha, u, v, &mut sample) || sample[0].is_nan() || sample[0] >= threshold
+    {
         return None;
     }
     let z = sample_depth(inputs.depth, u, v).or_else(|| {
@@ -207,7 +208,7 @@ fn observe_at(inputs: &UpdateInputs, u: f64, v: f64, threshold: f32) -> Option<O
     let beta = sample[0].max(0.0) as f64;
     sample_into(inputs.gamma, u, v, &mut sample);
     let gamma = sample[0].max(0.0) as f64;
-    if !(beta + gamma > 0.0) {
+    if (beta + gamma).is_nan() || beta + gamma <= 0.0 {
         return None;
     }
     let mut colour = [0.0f32; 3];

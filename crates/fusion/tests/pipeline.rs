@@ -57,9 +57,12 @@ fn fusion_with_a_fixed_alpha_makes_a_static_scene_consistent_without_losing_accu
 
 /// Θ double: α = 1 on the moving square's pixels of this frame and the last (the region that
 /// changed by motion), `base` elsewhere.
+/// The moving object's mask at the previous and at the current frame.
+type RecentMasks = (Option<Image<f32>>, Option<Image<f32>>);
+
 struct MaskedAlpha {
     base: f32,
-    masks: RefCell<(Option<Image<f32>>, Option<Image<f32>>)>,
+    masks: RefCell<RecentMasks>,
 }
 
 impl MaskedAlpha {

@@ -141,6 +141,7 @@ pub fn opw(depths: &[DepthMap], frames: &[Frame], first: usize) -> f64 {
             &frames[t].rgb,
             &frames[t + 1].rgb,
             &flow,
+            Some(&frames[t].truth),
             &limits,
         ) {
             sum += stats.mean_abs_change;

@@ -34,6 +34,9 @@ pub struct Args {
     json: bool,
 }
 
+/// Reads one stage's time out of a step's timings.
+type Stage = fn(&StepTimings) -> Duration;
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(
         args.frames >= 2,
@@ -101,7 +104,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     progress.finish_and_clear();
 
-    let stages: [(&str, fn(&StepTimings) -> Duration); 7] = [
+    let stages: [(&str, Stage); 7] = [
         ("splat", |t| t.splat),
         ("refine", |t| t.refine),
         ("temporal", |t| t.temporal),
@@ -110,7 +113,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ("update", |t| t.update),
         ("total", |t| t.total),
     ];
-    let median_ms = |get: fn(&StepTimings) -> Duration| {
+    let median_ms = |get: Stage| {
         let mut values: Vec<f64> = per_frame
             .iter()
             .map(|t| get(t).as_secs_f64() * 1e3)
