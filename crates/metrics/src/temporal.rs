@@ -344,6 +344,52 @@ mod tests {
     }
 
     #[test]
+    fn tcc_ignores_ground_truth_beyond_the_depth_limit() {
+        // The right half is "sky" (100 m) whose ground truth changes; the prediction there is
+        // static. Without a limit that costs TCC; with a 30 m limit both maps are 0 there.
+        let truth_t = Image::from_fn(
+            16,
+            16,
+            1,
+            |x, y, _| if x < 8 { 1.0 + 0.02 * y as f32 } else { 100.0 },
+        );
+        let truth_next = Image::from_fn(16, 16, 1, |x, y, _| {
+            if x < 8 {
+                1.2 + 0.02 * y as f32
+            } else {
+                100.0 + (x * y) as f32
+            }
+        });
+        let prediction_next =
+            Image::from_fn(
+                16,
+                16,
+                1,
+                |x, y, _| if x < 8 { 1.2 + 0.02 * y as f32 } else { 100.0 },
+            );
+        let unlimited = temporal_change_consistency(
+            &truth_t,
+            &prediction_next,
+            &truth_t,
+            &truth_next,
+            &DepthLimits::default(),
+        )
+        .unwrap();
+        let limited = temporal_change_consistency(
+            &truth_t,
+            &prediction_next,
+            &truth_t,
+            &truth_next,
+            &DepthLimits::new(Some(30.0)),
+        )
+        .unwrap();
+        assert!(
+            (limited - 1.0).abs() < 1e-9 && unlimited < 0.9,
+            "{limited} {unlimited}"
+        );
+    }
+
+    #[test]
     fn depth_pairs_share_one_intensity_scale() {
         let a = Image::from_fn(4, 1, 1, |x, _, _| 1.0 + x as f32);
         let b = a.map(|&d| if d == 4.0 { 0.0 } else { d + 1.0 });

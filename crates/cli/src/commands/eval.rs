@@ -56,7 +56,8 @@ pub struct Args {
     /// Per-frame alignment of predictions to the ground truth before scoring.
     #[arg(long, value_enum, default_value_t = AlignArg::None)]
     align: AlignArg,
-    /// Ignore pixels deeper than this many metres (Sintel evaluations use 30).
+    /// Ignore pixels whose ground truth is deeper than this many metres (Sintel evaluations
+    /// use 30); far predictions are still scored.
     #[arg(long)]
     max_depth: Option<f32>,
     /// Output format, written to standard output.
