@@ -465,7 +465,7 @@ fn source_frames(frames: usize, max_pairs: usize) -> Vec<usize> {
         return Vec::new();
     }
     let last = frames - 2;
-    if last + 1 <= max_pairs {
+    if last < max_pairs {
         return (0..=last).collect();
     }
     let mut sources: Vec<usize> = (0..max_pairs)

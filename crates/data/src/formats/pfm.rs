@@ -192,7 +192,8 @@ mod tests {
 
     /// A 2×2 one-channel file written by hand: the first stored row is the bottom one.
     fn hand_written(endian: Endian) -> Vec<u8> {
-        let (header, to_bytes): (&[u8], fn(f32) -> [u8; 4]) = match endian {
+        type ToBytes = fn(f32) -> [u8; 4];
+        let (header, to_bytes): (&[u8], ToBytes) = match endian {
             Endian::Little => (b"Pf\n2 2\n-1.000000\n", f32::to_le_bytes),
             Endian::Big => (b"Pf 2 2 1.0\n", f32::to_be_bytes),
         };
