@@ -224,3 +224,67 @@ fn bad_options_fail_with_a_message() {
     assert!(!output.status.success());
     assert!(String::from_utf8_lossy(&output.stderr).contains("taken"));
 }
+
+fn check_json(seq: &Path) -> (Option<i32>, serde_json::Value) {
+    let output = tcod(&["check", seq.to_str().unwrap(), "--format", "json"]);
+    let json = serde_json::from_slice(&output.stdout).unwrap_or_else(|e| {
+        panic!(
+            "tcod check printed no JSON ({e}): {}{}",
+            String::from_utf8_lossy(&output.stdout),
+            String::from_utf8_lossy(&output.stderr)
+        )
+    });
+    (output.status.code(), json)
+}
+
+#[test]
+fn tcod_check_finds_exact_geometry_and_flags_corrupted_poses() {
+    let dir = tempfile::tempdir().unwrap();
+    synth(
+        dir.path(),
+        &[
+            "--sequences",
+            "1",
+            "--frames",
+            "6",
+            "--size",
+            "64x48",
+            "--samples",
+            "1",
+            "--seed",
+            "3",
+        ],
+    );
+    let seq = dir.path().join("quickstart_0000");
+    let (code, report) = check_json(&seq);
+    let error = report["median_reprojection_error"].as_f64().unwrap();
+    assert!(error < 1e-3, "static reprojection error {error}");
+    assert_eq!(code, Some(0), "warnings: {}", report["warnings"]);
+
+    // A copy whose camera drifts 0.2 m per frame along its optical axis.
+    let corrupted = dir.path().join("corrupted");
+    for (relative, bytes) in files(&seq) {
+        let path = corrupted.join(relative);
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(path, bytes).unwrap();
+    }
+    let mut json = sequence_json(&corrupted);
+    for (k, frame) in json["frames"]
+        .as_array_mut()
+        .unwrap()
+        .iter_mut()
+        .enumerate()
+    {
+        let tz = frame["world_to_camera"][11].as_f64().unwrap();
+        frame["world_to_camera"][11] = serde_json::json!(tz + 0.2 * k as f64);
+    }
+    std::fs::write(
+        corrupted.join("sequence.json"),
+        serde_json::to_vec(&json).unwrap(),
+    )
+    .unwrap();
+    let (code, report) = check_json(&corrupted);
+    let error = report["median_reprojection_error"].as_f64().unwrap();
+    assert!(error > 1e-2, "corrupted poses give only {error}");
+    assert_eq!(code, Some(2), "a large error is a warning");
+}
