@@ -237,3 +237,111 @@ fn the_bundle_settings_are_used_and_bad_inputs_are_named() {
     assert!(!output.status.success());
     assert!(String::from_utf8_lossy(&output.stderr).contains("fusion.toml"));
 }
+
+/// Synthesises a small sequence under `root` and returns its directory.
+fn small_sequence(root: &Path, frames: &str) -> std::path::PathBuf {
+    let syn = root.join("syn");
+    run_ok(&[
+        "synth",
+        "--out",
+        syn.to_str().unwrap(),
+        "--sequences",
+        "1",
+        "--frames",
+        frames,
+        "--size",
+        "64x48",
+        "--seed",
+        "5",
+    ]);
+    syn.join("quickstart_0000")
+}
+
+fn infer_point_count(sequence: &Path, bundle: &Path, out: &Path) -> u64 {
+    run_ok(&[
+        "infer",
+        "--input",
+        sequence.to_str().unwrap(),
+        "--model",
+        bundle.to_str().unwrap(),
+        "--output",
+        out.to_str().unwrap(),
+        "--save",
+        "npy",
+    ]);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    summary["point_count"].as_u64().unwrap()
+}
+
+#[test]
+fn export_packages_checkpoints_in_half_precision() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let sequence = small_sequence(root, "2");
+    let random = root.join("random");
+    run_ok(&["export", "--random-init", "--out", random.to_str().unwrap()]);
+    // The random bundle's safetensors stand in for trained checkpoints.
+    let half = root.join("half");
+    run_ok(&[
+        "export",
+        "--temporal",
+        random.join("temporal.safetensors").to_str().unwrap(),
+        "--spatial",
+        random.join("spatial.safetensors").to_str().unwrap(),
+        "--half",
+        "--out",
+        half.to_str().unwrap(),
+    ]);
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(half.join("manifest.json")).unwrap())
+            .unwrap();
+    assert_eq!(manifest["temporal"]["precision"], "f16");
+    assert_eq!(manifest["spatial"]["norm"], "instance");
+    assert_eq!(manifest["fusion"]["max_confidence"], 5.0);
+    let size = |b: &Path| {
+        std::fs::metadata(b.join("temporal.safetensors"))
+            .unwrap()
+            .len()
+    };
+    assert!(
+        size(&half) * 10 < size(&random) * 6,
+        "f16 weights are about half the size"
+    );
+    assert!(infer_point_count(&sequence, &half, &root.join("out")) > 0);
+    // Both checkpoints are required unless --random-init.
+    assert!(
+        !tcod(&["export", "--out", root.join("x").to_str().unwrap()])
+            .status
+            .success()
+    );
+}
+
+#[test]
+fn infer_accepts_a_bundle_imported_from_the_release_layout() {
+    let Some(shared) = tcod_e2e::shared_dir() else {
+        eprintln!("note: ../shared is absent; skipping the release-layout bundle test");
+        return;
+    };
+    let parity = shared.join("reference/parity");
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let sequence = small_sequence(root, "2");
+    let bundle = root.join("release");
+    run_ok(&[
+        "model",
+        "import-release",
+        "--temporal",
+        parity.join("temporal_release_layout.pt").to_str().unwrap(),
+        "--spatial",
+        parity.join("spatial_release_layout.pt").to_str().unwrap(),
+        "--out",
+        bundle.to_str().unwrap(),
+    ]);
+    // No fusion settings in an imported bundle: the defaults apply.
+    assert!(infer_point_count(&sequence, &bundle, &root.join("out")) > 0);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(root.join("out/summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["config"]["match_supersampling"], 2);
+}
