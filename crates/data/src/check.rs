@@ -217,14 +217,17 @@ pub fn check_sequence(seq: &Sequence, options: &CheckOptions) -> Result<CheckRep
     check_sequence_with_progress(seq, options, &ProgressBar::hidden())
 }
 
-/// [`check_sequence`], advancing `progress` by one per source frame (its length is set here).
+/// [`check_sequence`], advancing `progress` by one per verified frame and one per compared pair
+/// (its length is set here).
 pub fn check_sequence_with_progress(
     seq: &Sequence,
     options: &CheckOptions,
     progress: &ProgressBar,
 ) -> Result<CheckReport, DataError> {
-    seq.verify()?;
     let frames = seq.frame_count();
+    let sources = source_frames(frames, options.max_pairs);
+    progress.set_length((frames + sources.len()) as u64);
+    seq.verify_with_progress(progress)?;
     let intrinsics = *seq.intrinsics();
     let (width, height) = seq.size();
     let mut warnings = Vec::new();
@@ -245,8 +248,6 @@ pub fn check_sequence_with_progress(
     let mut pairs = Vec::new();
     let mut low_overlap_pairs = 0;
     let mut points_considered = 0;
-    let sources = source_frames(frames, options.max_pairs);
-    progress.set_length(sources.len() as u64);
     for source in sources {
         progress.inc(1);
         loader.evict_before(source);

@@ -24,6 +24,7 @@ use crate::formats::rgb::{
     image_dimensions, read_mask, read_rgb, read_rgb8, write_mask, write_rgb,
 };
 use crate::formats::DepthFormat;
+use indicatif::ProgressBar;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
@@ -322,10 +323,19 @@ impl Sequence {
     /// header, depth and flow by reading them (frames in parallel). The first problem found in
     /// frame order is returned.
     pub fn verify(&self) -> Result<(), DataError> {
+        self.verify_with_progress(&ProgressBar::hidden())
+    }
+
+    /// [`Sequence::verify`], advancing `progress` by one per frame.
+    pub fn verify_with_progress(&self, progress: &ProgressBar) -> Result<(), DataError> {
         self.verify_files()?;
         let problems: Vec<Result<(), DataError>> = (0..self.frame_count())
             .into_par_iter()
-            .map(|i| self.verify_frame(i))
+            .map(|i| {
+                let result = self.verify_frame(i);
+                progress.inc(1);
+                result
+            })
             .collect();
         problems.into_iter().collect()
     }

@@ -2,7 +2,7 @@
 
 use nalgebra::{Matrix4, Point3, Vector3};
 use std::path::{Path, PathBuf};
-use tcod_data::check::{check_sequence, CheckOptions, CheckReport, PoseHypothesis};
+use tcod_data::check::{check_sequence, CheckOptions, CheckReport, Interpolation, PoseHypothesis};
 use tcod_data::sequence::{FrameData, Sequence, SequenceMeta, SequenceWriter, SEQUENCE_FILE};
 use tcod_data::DepthFormat;
 use tcod_geometry::camera::opengl_to_opencv_axes;
@@ -164,6 +164,22 @@ fn exact_depth_and_correct_poses_reproject_with_tiny_error() {
         report.pairs.iter().all(|p| p.overlap >= 0.5),
         "{:?}",
         report.pairs
+    );
+}
+
+#[test]
+fn nearest_sampling_is_close_but_coarser_than_bilinear() {
+    let dir = tempfile::tempdir().unwrap();
+    let seq = Scene::new(trajectory(10, 0.05, 0.03)).write(&dir.path().join("s"));
+    let nearest = CheckOptions {
+        interpolation: Interpolation::Nearest,
+        ..CheckOptions::default()
+    };
+    let coarse = error(&check_sequence(&seq, &nearest).unwrap());
+    let fine = error(&check_sequence(&seq, &CheckOptions::default()).unwrap());
+    assert!(
+        coarse < 0.02 && fine < coarse / 3.0,
+        "nearest {coarse}, bilinear {fine}"
     );
 }
 

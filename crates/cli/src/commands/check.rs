@@ -26,7 +26,8 @@ pub enum InterpolationArg {
     Bilinear,
 }
 
-const EXIT_STATUS: &str = "Exit status: 0 when the sequence is valid and there are no warnings, 2 when \
+const EXIT_STATUS: &str =
+    "Exit status: 0 when the sequence is valid and there are no warnings, 2 when \
     it is valid but there are warnings (large reprojection error, likely wrong pose convention, \
     little overlap, sparse depth), 1 when it cannot be read (missing or malformed files, wrong \
     image sizes, invalid poses).";
@@ -79,9 +80,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         },
         ..CheckOptions::default()
     };
-    let progress = ProgressBar::new(0).with_message("reprojecting");
+    let progress = ProgressBar::new(0).with_message("checking frames, then frame pairs");
     progress.set_style(
-        ProgressStyle::with_template("{msg} {bar:30} {pos}/{len} frame pairs")
+        ProgressStyle::with_template("{msg} {bar:30} {pos}/{len}")
             .expect("the progress template is valid"),
     );
     let report = check_sequence_with_progress(&seq, &options, &progress)

@@ -223,6 +223,24 @@ mod tests {
     }
 
     #[test]
+    fn colour_rows_are_bottom_to_top_with_interleaved_channels() {
+        // 1×2, big-endian: the stored first pixel is the bottom one.
+        let mut bytes = b"PF\n1 2\n1\n".to_vec();
+        for v in [4.0f32, 5.0, 6.0, 1.0, 2.0, 3.0] {
+            bytes.extend_from_slice(&v.to_be_bytes());
+        }
+        let image = decode_pfm(Path::new("c.pfm"), &bytes).unwrap();
+        assert_eq!((image.size(), image.channels()), ((1, 2), 3));
+        assert_eq!(image.pixel(0, 0), &[1.0, 2.0, 3.0]);
+        assert_eq!(image.pixel(0, 1), &[4.0, 5.0, 6.0]);
+        let written = encode_pfm(Path::new("c.pfm"), &image, Endian::Big).unwrap();
+        assert_eq!(
+            &written[b"PF\n1 2\n1.0\n".len()..],
+            &bytes[b"PF\n1 2\n1\n".len()..]
+        );
+    }
+
+    #[test]
     fn bad_headers_and_truncation_are_errors() {
         let path = Path::new("disp/0006.pfm");
         let err = decode_pfm(path, b"P6\n2 2\n255\n").unwrap_err();
