@@ -18,13 +18,15 @@ use std::process::ExitCode;
         and a spatial fusion network. Conventions everywhere: OpenCV camera axes, 4x4 \
         world-to-camera poses, z-depth in metres."
 )]
-struct Cli {
+pub(crate) struct Cli {
     #[command(subcommand)]
-    command: Command,
+    pub(crate) command: Command,
 }
 
 #[derive(Subcommand)]
-enum Command {
+pub(crate) enum Command {
+    /// The main job on built-in synthetic data: synthesise, check, fuse, evaluate.
+    Demo(commands::demo::Args),
     /// Validate a native sequence and measure the reprojection error of its static scene.
     Check(commands::check::Args),
     /// Generate synthetic sequences with exact ground truth (ray-cast scenes).
@@ -45,7 +47,19 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match cli.command {
+    match dispatch(cli.command) {
+        Ok(code) => code,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// Runs one subcommand.
+pub(crate) fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
+    match command {
+        Command::Demo(args) => commands::demo::run(args),
         Command::Check(args) => commands::check::run(args),
         Command::Synth(args) => commands::synth::run(args),
         Command::Eval(args) => commands::eval::run(args),
@@ -53,12 +67,5 @@ fn main() -> ExitCode {
         Command::Infer(args) => commands::infer::run(args),
         Command::Export(args) => commands::export::run(args),
         Command::Bench(command) => commands::bench::run(command),
-    };
-    match result {
-        Ok(code) => code,
-        Err(error) => {
-            eprintln!("error: {error:#}");
-            ExitCode::from(1)
-        }
     }
 }
