@@ -205,3 +205,40 @@ fn the_point_cloud_stays_bounded_over_a_hundred_frames() {
         );
     }
 }
+
+#[test]
+fn scale_alignment_steadies_a_monocular_estimate() {
+    let run_mono = |enabled: bool| {
+        let mut config = FusionConfig::default();
+        config.scale_alignment.enabled = enabled;
+        let mut fuser =
+            OnlineFuser::new(FixedAlpha(0.2), ConstantLogUncertainty(0.0), config).unwrap();
+        let (mut frames, mut inputs, mut outputs) = (vec![], vec![], vec![]);
+        for t in 0..20 {
+            let frame = render(t, false);
+            let depth = monocular(&frame.truth, t, 2);
+            outputs.push(
+                fuser
+                    .step(&frame.rgb, &depth, &pose(t), &intrinsics())
+                    .unwrap()
+                    .fused,
+            );
+            inputs.push(depth);
+            frames.push(frame);
+        }
+        let skip = 3;
+        (
+            opw(&inputs[skip..], &frames[skip..], skip),
+            opw(&outputs[skip..], &frames[skip..], skip),
+        )
+    };
+    let (input, without) = run_mono(false);
+    let (_, with) = run_mono(true);
+    eprintln!(
+        "monocular OPW: input {input:.4}, fused {without:.4}, fused with alignment {with:.4}"
+    );
+    assert!(
+        with < 0.6 * without,
+        "alignment should remove the flicker: {without} -> {with}"
+    );
+}

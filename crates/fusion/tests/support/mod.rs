@@ -174,3 +174,15 @@ pub fn masked_relative_error(depth: &DepthMap, truth: &DepthMap, mask: &Image<f3
     assert!(n > 0, "empty mask");
     sum / n as f64
 }
+
+/// A simulated monocular estimate of frame t: a per-frame affine change of inverse depth
+/// (scale ±15 %, shift ±0.02 /m) that flickers, plus 2 % per-pixel noise.
+pub fn monocular(truth: &DepthMap, t: usize, seed: u64) -> DepthMap {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(7_777_777).wrapping_add(t as u64));
+    let scale = 1.0 + 0.15 * gaussian(&mut rng).clamp(-2.0, 2.0);
+    let shift = 0.02 * gaussian(&mut rng).clamp(-2.0, 2.0);
+    truth.map(|&g| {
+        let inverse = scale / g as f64 + shift;
+        ((1.0 / inverse) * (1.0 + 0.02 * gaussian(&mut rng))) as f32
+    })
+}
