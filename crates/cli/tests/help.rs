@@ -15,7 +15,7 @@ fn help_lists_every_subcommand() {
     let output = tcod(&["--help"]);
     assert!(output.status.success());
     let text = String::from_utf8_lossy(&output.stdout);
-    for command in ["check", "synth", "eval", "model", "infer", "export", "bench"] {
+    for command in ["demo", "check", "synth", "eval", "model", "infer", "export", "bench"] {
         assert!(
             text.lines().any(|line| line.trim_start().starts_with(command)),
             "`tcod --help` does not list `{command}`:\n{text}"
