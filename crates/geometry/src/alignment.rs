@@ -62,7 +62,8 @@ impl Moments {
         let n = self.count as f64;
         let variance = self.sxx - self.sx * self.sx / n;
         // Degenerate when x (nearly) does not vary: the shift is then not separable.
-        if !(variance > 1e-12 * self.sxx.max(f64::MIN_POSITIVE)) {
+        let spread = variance.partial_cmp(&(1e-12 * self.sxx.max(f64::MIN_POSITIVE)));
+        if spread != Some(std::cmp::Ordering::Greater) {
             return None;
         }
         let scale = (self.sxy - self.sx * self.sy / n) / variance;

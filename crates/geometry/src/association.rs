@@ -9,7 +9,6 @@
 use crate::camera::{Intrinsics, Pose};
 use crate::raster::{self, PointRecords, Projector};
 use rayon::prelude::*;
-use std::sync::atomic::Ordering;
 
 /// Marks "no point" in index arrays.
 pub const NO_POINT: u32 = u32::MAX;
@@ -119,12 +118,15 @@ pub fn associate(
         z: &mut point_z,
         fine_pixel: &mut point_fine_pixel,
     };
-    let slots = raster::rasterise(&projector, positions, None, Some(records));
-    let fine_pixel_point = slots
+    let mut scratch = raster::Scratch::take();
+    raster::rasterise(&projector, positions, None, Some(records), &mut scratch);
+    let fine_pixel_point = scratch
+        .slots
         .par_iter()
         .with_min_len(4096)
-        .map(|slot| raster::key_index(slot.load(Ordering::Relaxed)))
+        .map(|&slot| raster::key_index(slot))
         .collect();
+    scratch.give_back();
     // Fine-grid coordinates → W×H coordinates: pixel edges -0.5 and s·W-0.5 map to -0.5, W-0.5.
     let scale = 1.0 / supersampling as f32;
     point_uv.par_iter_mut().with_min_len(4096).for_each(|uv| {

@@ -13,6 +13,10 @@ pub mod sampling;
 pub mod splat;
 
 pub use association::{associate, Association, NO_POINT};
+/// The linear algebra of this crate's API (poses, points), re-exported so that callers use
+/// the same version.
+pub use nalgebra;
+
 pub use camera::{CameraError, Intrinsics, Pose};
 pub use image::{is_valid_depth, DepthMap, Image, ImageError};
 pub use splat::{splat, SplatConfig, SplatError, SplatOutput, SplatPoints};

@@ -2,24 +2,41 @@
 //!
 //! Every point is transformed by one precomputed f32 3×4 matrix (`K_fine·[R|t]`), rounded to
 //! the nearest pixel of the fine (supersampled) grid and offered to that pixel's slot. A slot
-//! is one `AtomicU64` holding the key `depth_bits << 32 | point_index`: for positive finite
-//! depths the IEEE bits order like the depths, so a plain integer comparison is "nearest
-//! first, then lower index". Equal depths compare confidences (higher wins) before indices;
-//! the confidences are read-only during the pass, so the compare-and-swap loop below always
-//! keeps the minimum of one fixed total order, whatever the thread count or the interleaving.
-//! That makes the result deterministic without sorting or binning.
+//! holds the key `depth_bits << 32 | point_index`: for positive finite depths the IEEE bits
+//! order like the depths, so an integer comparison is "nearest first, then lower index".
+//! Equal depths compare confidences (higher wins) before indices. That is one fixed total
+//! order, and a slot keeps the minimum of the keys offered to it, so the result does not
+//! depend on which points were offered first.
+//!
+//! Parallelism and memory, in two passes:
+//! 1. The points are split into a few contiguous groups, one task each. A task projects its
+//!    points and appends `(pixel, key)` to one bin per horizontal band of the fine grid.
+//! 2. One task per band applies the bins of every group to that band's slots, which fit in
+//!    the core's cache (random accesses into the whole Z-buffer would miss it on every point).
+//!
+//! The minimum of a total order depends neither on grouping nor on order, so the output is
+//! identical for any thread count; no atomics are needed.
+//!
+//! Scratch memory (bins and key buffers, ~20 MB for a million points) is kept in a small pool
+//! between calls: on this project's machines a fresh page costs ~2 µs to fault in, so
+//! allocating it anew each frame would cost more than the rendering itself.
 
 use crate::camera::{Intrinsics, Pose};
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
 
 /// The key of a slot no point has reached. Its depth bits (all ones) exceed those of every
 /// finite depth and its index bits are [`crate::association::NO_POINT`].
 pub(crate) const EMPTY: u64 = u64::MAX;
 
-/// Points per parallel work item: large enough to amortise scheduling, small enough to
-/// balance two cores on a million points.
-const CHUNK: usize = 8192;
+/// At most this many groups of points in the first pass (bins cost memory per group).
+const MAX_GROUPS: usize = 16;
+
+/// Fewer points than this per group are not worth a task of their own.
+const MIN_POINTS_PER_GROUP: usize = 16_384;
+
+/// At most this many slots per band of the second pass (128 KiB of keys: in L2, near L1).
+const BAND_SLOTS: usize = 1 << 14;
 
 /// The key of point `index` at camera depth `z` (positive and finite).
 #[inline]
@@ -125,15 +142,16 @@ impl Projector {
         Some([u, v, z])
     }
 
-    /// Index of the fine pixel whose centre is nearest to `(u, v)`, or `None` off the grid.
+    /// Column and row of the fine pixel whose centre is nearest to `(u, v)`, or `None` off
+    /// the grid.
     #[inline]
-    pub fn fine_pixel(&self, u: f32, v: f32) -> Option<usize> {
+    pub fn fine_cell(&self, u: f32, v: f32) -> Option<(usize, usize)> {
         let (x, y) = (u + 0.5, v + 0.5);
         // Written so that NaN fails every comparison.
         if !(x >= 0.0 && y >= 0.0 && x < self.fine_width as f32 && y < self.fine_height as f32) {
             return None;
         }
-        Some(y as usize * self.fine_width + x as usize)
+        Some((x as usize, y as usize))
     }
 }
 
@@ -154,57 +172,147 @@ pub(crate) struct ConfidenceRule<'a> {
     pub minimum: f32,
 }
 
-/// The Z-buffer pass: one slot per fine pixel holding the key of its front-most point.
+/// The first pass's output of one group: per band, the band-local slot and key of each point.
+#[derive(Default)]
+struct GroupBins {
+    slots: Vec<Vec<u32>>,
+    keys: Vec<Vec<u64>>,
+}
+
+impl GroupBins {
+    /// Empties the bins for `bands` bands, keeping their memory.
+    fn reset(&mut self, bands: usize) {
+        self.slots.resize_with(bands, Vec::new);
+        self.keys.resize_with(bands, Vec::new);
+        self.slots.iter_mut().for_each(Vec::clear);
+        self.keys.iter_mut().for_each(Vec::clear);
+    }
+}
+
+/// Scratch memory of one render or association pass, reused through a pool.
+#[derive(Default)]
+pub(crate) struct Scratch {
+    bins: Vec<GroupBins>,
+    /// The fine-grid Z-buffer written by [`rasterise`].
+    pub slots: Vec<u64>,
+    /// `W×H` keys: the reduced Z-buffer, then the state of hole filling.
+    pub keys: Vec<u64>,
+    /// The second buffer of hole filling.
+    pub next: Vec<u64>,
+    /// The padded depth plane of hole filling.
+    pub plane: Vec<f32>,
+}
+
+/// Scratch sets kept for reuse (one per concurrent render; more are freed).
+static SCRATCH_POOL: Mutex<Vec<Scratch>> = Mutex::new(Vec::new());
+const SCRATCH_POOL_SIZE: usize = 2;
+
+impl Scratch {
+    /// A scratch set from the pool, or a new one.
+    pub fn take() -> Self {
+        let reused = SCRATCH_POOL.lock().ok().and_then(|mut pool| pool.pop());
+        reused.unwrap_or_default()
+    }
+
+    /// Returns this set to the pool (or frees it when the pool is full).
+    pub fn give_back(self) {
+        if let Ok(mut pool) = SCRATCH_POOL.lock() {
+            if pool.len() < SCRATCH_POOL_SIZE {
+                pool.push(self);
+            }
+        }
+    }
+}
+
+/// Resizes `buffer` to `len` entries, all [`EMPTY`], reusing its memory.
+pub(crate) fn fill_empty(buffer: &mut Vec<u64>, len: usize) {
+    buffer.clear();
+    buffer.resize(len, EMPTY);
+}
+
+/// How the fine grid is cut into bands: `2^shift` rows each.
+#[derive(Clone, Copy)]
+struct Bands {
+    shift: u32,
+    count: usize,
+    slots_per_band: usize,
+}
+
+impl Bands {
+    fn new(fine_width: usize, fine_height: usize) -> Self {
+        let rows = (BAND_SLOTS / fine_width.max(1)).max(1);
+        // Largest power of two not above `rows`, so that a row's band is a shift away.
+        let shift = usize::BITS - 1 - rows.leading_zeros();
+        let rows = 1usize << shift;
+        Self {
+            shift,
+            count: fine_height.div_ceil(rows).max(1),
+            slots_per_band: rows * fine_width,
+        }
+    }
+}
+
+/// The Z-buffer pass: writes into `scratch.slots` the key of the front-most point of every
+/// fine pixel (row-major, [`EMPTY`] where none landed).
 pub(crate) fn rasterise(
     projector: &Projector,
     positions: &[[f32; 3]],
     confidence: Option<ConfidenceRule<'_>>,
     records: Option<PointRecords<'_>>,
-) -> Vec<AtomicU64> {
+    scratch: &mut Scratch,
+) {
+    let count = positions.len();
     assert!(
-        positions.len() < crate::association::NO_POINT as usize,
-        "at most u32::MAX - 1 points can be rendered, got {}",
-        positions.len()
+        count < crate::association::NO_POINT as usize,
+        "at most u32::MAX - 1 points can be rendered, got {count}"
     );
     if let Some(rule) = confidence {
-        assert_eq!(
-            rule.confidences.len(),
-            positions.len(),
-            "one confidence per point"
-        );
+        assert_eq!(rule.confidences.len(), count, "one confidence per point");
     }
-    let slots: Vec<AtomicU64> = (0..projector.fine_width * projector.fine_height)
-        .into_par_iter()
-        .map(|_| AtomicU64::new(EMPTY))
-        .collect();
+    let bands = Bands::new(projector.fine_width, projector.fine_height);
+    let groups = rayon::current_num_threads()
+        .min(MAX_GROUPS)
+        .min(count.div_ceil(MIN_POINTS_PER_GROUP))
+        .max(1);
+    let group_len = count.div_ceil(groups).max(1);
+    let Scratch { bins, slots, .. } = scratch;
+    bins.resize_with(groups, GroupBins::default);
+    bins.truncate(groups);
+    // Reset here, not in the tasks: with no points there are no tasks, yet every band must
+    // start empty.
+    bins.iter_mut().for_each(|group| group.reset(bands.count));
     match records {
         None => positions
-            .par_chunks(CHUNK)
+            .par_chunks(group_len)
+            .zip(bins.par_iter_mut())
             .enumerate()
-            .for_each(|(chunk, points)| {
-                rasterise_chunk(
+            .for_each(|(group, (points, bins))| {
+                bin_points(
                     projector,
-                    &slots,
-                    chunk * CHUNK,
+                    bands,
+                    bins,
+                    group * group_len,
                     points,
                     confidence,
                     |_, _| {},
                 );
             }),
         Some(records) => {
-            assert!(records.uv.len() == positions.len() && records.z.len() == positions.len());
-            assert_eq!(records.fine_pixel.len(), positions.len());
+            assert!(records.uv.len() == count && records.z.len() == count);
+            assert_eq!(records.fine_pixel.len(), count);
             positions
-                .par_chunks(CHUNK)
-                .zip(records.uv.par_chunks_mut(CHUNK))
-                .zip(records.z.par_chunks_mut(CHUNK))
-                .zip(records.fine_pixel.par_chunks_mut(CHUNK))
+                .par_chunks(group_len)
+                .zip(records.uv.par_chunks_mut(group_len))
+                .zip(records.z.par_chunks_mut(group_len))
+                .zip(records.fine_pixel.par_chunks_mut(group_len))
+                .zip(bins.par_iter_mut())
                 .enumerate()
-                .for_each(|(chunk, (((points, uv), z), fine_pixel))| {
-                    rasterise_chunk(
+                .for_each(|(group, ((((points, uv), z), fine_pixel), bins))| {
+                    bin_points(
                         projector,
-                        &slots,
-                        chunk * CHUNK,
+                        bands,
+                        bins,
+                        group * group_len,
                         points,
                         confidence,
                         |i, hit| {
@@ -220,22 +328,42 @@ pub(crate) fn rasterise(
                 })
         }
     }
+    let tie_break = confidence.map(|rule| rule.confidences);
+    fill_empty(slots, projector.fine_width * projector.fine_height);
+    let bins = &*bins;
     slots
+        .par_chunks_mut(bands.slots_per_band)
+        .enumerate()
+        .for_each(|(band, band_slots)| {
+            for group in bins {
+                for (&slot, &candidate) in group.slots[band].iter().zip(&group.keys[band]) {
+                    let current = band_slots[slot as usize];
+                    // A select, not a branch: the depth comparison is unpredictable.
+                    let (depth_new, depth_old) = (candidate >> 32, current >> 32);
+                    let nearer = if depth_new == depth_old {
+                        precedes(candidate, current, tie_break)
+                    } else {
+                        depth_new < depth_old
+                    };
+                    band_slots[slot as usize] = if nearer { candidate } else { current };
+                }
+            }
+        });
 }
 
-/// The one per-point loop. `record(local_index, hit)` sees every point: `hit` is the fine
-/// `(u, v, z)` (or `None` when culled by z) with the fine pixel index (`NO_POINT` off the grid
-/// or culled by confidence).
+/// The one per-point loop (first pass). `record(local_index, hit)` sees every point: `hit`
+/// is the fine `(u, v, z)` (or `None` when culled by z) with the fine pixel index (`NO_POINT`
+/// off the grid or culled by confidence).
 #[inline]
-fn rasterise_chunk(
+fn bin_points(
     projector: &Projector,
-    slots: &[AtomicU64],
+    bands: Bands,
+    bins: &mut GroupBins,
     first: usize,
     points: &[[f32; 3]],
     confidence: Option<ConfidenceRule<'_>>,
     mut record: impl FnMut(usize, Option<([f32; 3], u32)>),
 ) {
-    let tie_break = confidence.map(|rule| rule.confidences);
     for (local, point) in points.iter().enumerate() {
         let index = first + local;
         let Some(projected) = projector.project(point) else {
@@ -247,50 +375,46 @@ fn rasterise_chunk(
             Some(rule) => rule.confidences[index] >= rule.minimum,
             None => true,
         };
-        let pixel = if kept {
-            projector.fine_pixel(projected[0], projected[1])
+        let cell = if kept {
+            projector.fine_cell(projected[0], projected[1])
         } else {
             None
         };
-        let Some(pixel) = pixel else {
+        let Some((x, y)) = cell else {
             record(local, Some((projected, crate::association::NO_POINT)));
             continue;
         };
+        let pixel = y * projector.fine_width + x;
         record(local, Some((projected, pixel as u32)));
-        offer(&slots[pixel], key(projected[2], index as u32), tie_break);
+        let band = y >> bands.shift;
+        bins.slots[band].push((pixel - band * bands.slots_per_band) as u32);
+        bins.keys[band].push(key(projected[2], index as u32));
     }
 }
 
-/// Puts `candidate` into `slot` unless the slot already holds a sample in front of it.
-#[inline]
-fn offer(slot: &AtomicU64, candidate: u64, confidences: Option<&[f32]>) {
-    let mut current = slot.load(Ordering::Relaxed);
-    while precedes(candidate, current, confidences) {
-        match slot.compare_exchange_weak(current, candidate, Ordering::Relaxed, Ordering::Relaxed) {
-            Ok(_) => return,
-            Err(actual) => current = actual,
-        }
-    }
-}
-
-/// Reduces each `s×s` block of fine slots to its front-most key, giving `W×H` keys.
+/// Reduces each `s×s` block of `fine` keys to its front-most key, giving `W×H` keys in `out`.
 pub(crate) fn reduce_blocks(
     projector: &Projector,
-    slots: &[AtomicU64],
+    fine: &mut Vec<u64>,
     confidences: Option<&[f32]>,
-) -> Vec<u64> {
+    out: &mut Vec<u64>,
+) {
     let s = projector.supersampling;
+    if s == 1 {
+        std::mem::swap(fine, out);
+        return;
+    }
     let (width, height) = (projector.fine_width / s, projector.fine_height / s);
-    let mut keys = vec![EMPTY; width * height];
-    keys.par_chunks_mut(width.max(1))
+    fill_empty(out, width * height);
+    let fine = &*fine;
+    out.par_chunks_mut(width.max(1))
         .enumerate()
         .for_each(|(y, row)| {
             for (x, out) in row.iter_mut().enumerate() {
                 let mut best = EMPTY;
                 for fy in y * s..(y + 1) * s {
                     let base = fy * projector.fine_width + x * s;
-                    for slot in &slots[base..base + s] {
-                        let k = slot.load(Ordering::Relaxed);
+                    for &k in &fine[base..base + s] {
                         if precedes(k, best, confidences) {
                             best = k;
                         }
@@ -299,7 +423,6 @@ pub(crate) fn reduce_blocks(
                 *out = best;
             }
         });
-    keys
 }
 
 #[cfg(test)]
@@ -326,15 +449,15 @@ mod tests {
         // 0.1 fine pixel (fine focal length 20) to the right and down rounds to (8, 4).
         let [u, v, z] = projector.project(&[0.01, 0.01, 2.0]).unwrap();
         assert!((u - 7.6).abs() < 1e-5 && (v - 3.6).abs() < 1e-5 && z == 2.0);
-        assert_eq!(projector.fine_pixel(u, v), Some(4 * 16 + 8));
-        assert_eq!(projector.fine_pixel(-0.51, 0.0), None);
-        assert_eq!(projector.fine_pixel(15.49, 7.49), Some(7 * 16 + 15));
-        assert_eq!(projector.fine_pixel(15.5, 0.0), None);
+        assert_eq!(projector.fine_cell(u, v), Some((8, 4)));
+        assert_eq!(projector.fine_cell(-0.51, 0.0), None);
+        assert_eq!(projector.fine_cell(15.49, 7.49), Some((15, 7)));
+        assert_eq!(projector.fine_cell(15.5, 0.0), None);
+        assert_eq!(projector.fine_cell(f32::NAN, 0.0), None);
         assert!(projector.project(&[0.0, 0.0, 0.05]).is_none());
         assert!(projector.project(&[0.0, 0.0, -1.0]).is_none());
         assert!(projector.project(&[0.0, 0.0, 101.0]).is_none());
-        assert!(projector
-            .project(&[f32::NAN, 0.0, 1.0])
-            .map_or(true, |p| p[0].is_nan()));
+        // A NaN coordinate makes z NaN (0·NaN is NaN), which the z test culls.
+        assert!(projector.project(&[f32::NAN, 0.0, 1.0]).is_none());
     }
 }

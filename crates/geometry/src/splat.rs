@@ -18,7 +18,7 @@
 //!    - A *hole* is an empty pixel where every mask holds an occupied neighbour (it is enclosed
 //!      on all sides); pixels at a silhouette (some side empty) stay empty.
 //!    - A *background point* is an occupied pixel where every mask holds a neighbour that is
-//!      clearly nearer: `z_neighbour · (1 + background_ratio) < z_pixel`. It is a point of a
+//!      clearly nearer: `z_neighbour < z_pixel · (1 / (1 + background_ratio))`. It is a point of a
 //!      farther surface seen through a gap in a nearer one.
 //!    - Both are replaced by their **nearest occupied 3×3 neighbour** (depth, colour and
 //!      confidence of that one point, ties by the order of stage 2). The release max-pools; we
@@ -126,7 +126,7 @@ pub struct SplatConfig {
     pub min_confidence: f32,
     /// Passes of hole filling and background removal (0 turns both off).
     pub hole_filling_iterations: usize,
-    /// A neighbour is "clearly nearer" than a pixel when `z_n · (1 + background_ratio) < z`.
+    /// A neighbour is "clearly nearer" than a pixel when `z_n < z · (1 / (1 + background_ratio))`.
     /// The default 0.1 (10 % of the depth) sits well above the depth change between adjacent
     /// pixels of any surface not seen at a grazing angle, and well below the jump to a
     /// background seen through a gap.
@@ -202,23 +202,37 @@ pub fn splat(
         confidences: points.confidences,
         minimum: config.min_confidence,
     };
-    let slots = raster::rasterise(&projector, points.positions, Some(rule), None);
-    let mut keys = raster::reduce_blocks(&projector, &slots, Some(points.confidences));
-    drop(slots);
-    for _ in 0..config.hole_filling_iterations {
-        let (next, changed) = fill_holes_once(
-            &keys,
-            width,
-            height,
-            config.background_ratio,
-            points.confidences,
-        );
-        keys = next;
-        if !changed {
-            break;
+    let mut scratch = raster::Scratch::take();
+    raster::rasterise(&projector, points.positions, Some(rule), None, &mut scratch);
+    let raster::Scratch {
+        slots,
+        keys,
+        next,
+        plane,
+        ..
+    } = &mut scratch;
+    raster::reduce_blocks(&projector, slots, Some(points.confidences), keys);
+    if config.hole_filling_iterations > 0 {
+        raster::fill_empty(next, keys.len());
+        for _ in 0..config.hole_filling_iterations {
+            let changed = fill_holes_once(
+                keys,
+                next,
+                plane,
+                width,
+                height,
+                config.background_ratio,
+                points.confidences,
+            );
+            std::mem::swap(keys, next);
+            if !changed {
+                break;
+            }
         }
     }
-    gather(&keys, width, height, points)
+    let output = gather(keys, width, height, points);
+    scratch.give_back();
+    output
 }
 
 /// Neighbour offsets, numbered 0..8 in reading order (the centre left out).
@@ -245,72 +259,144 @@ const MASKS: [u8; 8] = [
     0b1101_0000, // bottom-right L: 4, 6, 7
 ];
 
-/// True when every one-sided mask holds at least one neighbour of `present`.
-#[inline]
-fn enclosed(present: u8) -> bool {
-    MASKS.iter().all(|&mask| present & mask != 0)
+/// For each set of neighbours (a bit set over [`NEIGHBOURS`]): does it meet every one-sided
+/// mask, i.e. is the centre enclosed on all sides?
+const ENCLOSED: [bool; 256] = enclosure_table();
+
+const fn enclosure_table() -> [bool; 256] {
+    let mut table = [false; 256];
+    let mut set = 0;
+    while set < 256 {
+        let mut enclosed = true;
+        let mut m = 0;
+        while m < MASKS.len() {
+            if set as u8 & MASKS[m] == 0 {
+                enclosed = false;
+            }
+            m += 1;
+        }
+        table[set] = enclosed;
+        set += 1;
+    }
+    table
 }
 
-/// One pass of hole filling and background removal over `W×H` keys. Returns the new keys and
-/// whether any pixel changed.
+/// The keys of the eight neighbours of `(x, y)`, [`EMPTY`] outside the image.
+#[inline]
+fn neighbourhood(keys: &[u64], width: usize, height: usize, x: usize, y: usize) -> [u64; 8] {
+    if x >= 1 && y >= 1 && x + 1 < width && y + 1 < height {
+        let i = y * width + x;
+        let (up, down) = (i - width, i + width);
+        return [
+            keys[up - 1],
+            keys[up],
+            keys[up + 1],
+            keys[i - 1],
+            keys[i + 1],
+            keys[down - 1],
+            keys[down],
+            keys[down + 1],
+        ];
+    }
+    NEIGHBOURS.map(|(dx, dy)| {
+        let (nx, ny) = (x as isize + dx, y as isize + dy);
+        if nx < 0 || ny < 0 || nx >= width as isize || ny >= height as isize {
+            EMPTY
+        } else {
+            keys[ny as usize * width + nx as usize]
+        }
+    })
+}
+
+/// Writes the depths of `keys` into `plane`, a `(W+2)×(H+2)` image with a one-pixel border;
+/// empty pixels and the border hold +∞ (so they are never "nearer" than anything).
+fn depth_plane(keys: &[u64], width: usize, height: usize, plane: &mut Vec<f32>) {
+    let padded = width + 2;
+    plane.clear();
+    plane.resize(padded * (height + 2), f32::INFINITY);
+    plane[padded..padded * (height + 1)]
+        .par_chunks_mut(padded)
+        .zip(keys.par_chunks(width.max(1)))
+        .for_each(|(row, keys)| {
+            for (z, &k) in row[1..=width].iter_mut().zip(keys) {
+                *z = if k == EMPTY {
+                    f32::INFINITY
+                } else {
+                    raster::key_depth(k)
+                };
+            }
+        });
+}
+
+/// One pass of hole filling and background removal from `keys` into `next` (both `W×H`);
+/// `plane` is scratch for [`depth_plane`]. Returns whether any pixel changed.
+///
+/// Both tests are one comparison per neighbour, `z_n < limit`, with `limit = +∞` for an empty
+/// centre (any occupied neighbour counts) and `limit = z / (1 + ratio)` for an occupied one
+/// (only clearly nearer neighbours count); the comparisons run row by row so that they
+/// vectorise, and the rare replacements then pick the nearest neighbour.
 fn fill_holes_once(
     keys: &[u64],
+    next: &mut [u64],
+    plane: &mut Vec<f32>,
     width: usize,
     height: usize,
     background_ratio: f32,
     confidences: &[f32],
-) -> (Vec<u64>, bool) {
-    let mut next = vec![EMPTY; keys.len()];
-    let changed = next
-        .par_chunks_mut(width.max(1))
+) -> bool {
+    depth_plane(keys, width, height, plane);
+    let plane = &*plane;
+    let padded = width + 2;
+    let shrink = 1.0 / (1.0 + background_ratio);
+    next.par_chunks_mut(width.max(1))
         .enumerate()
-        .map(|(y, row)| {
-            let mut changed = false;
-            for (x, out) in row.iter_mut().enumerate() {
-                let centre = keys[y * width + x];
-                *out = centre;
-                let mut neighbours = [EMPTY; 8];
-                let mut occupied = 0u8;
+        .map_init(
+            || (Vec::new(), Vec::new()),
+            |(limits, sets): &mut (Vec<f32>, Vec<u8>), (y, row)| {
+                // Padded rows y-1, y and y+1 of the depth plane.
+                let around = |dy: isize| {
+                    let start = (y as isize + 1 + dy) as usize * padded;
+                    &plane[start..start + padded]
+                };
+                limits.clear();
+                limits.extend(around(0)[1..=width].iter().map(|&z| z * shrink));
+                sets.clear();
+                sets.resize(width, 0);
                 for (bit, &(dx, dy)) in NEIGHBOURS.iter().enumerate() {
-                    let (nx, ny) = (x as isize + dx, y as isize + dy);
-                    if nx < 0 || ny < 0 || nx >= width as isize || ny >= height as isize {
+                    let source = &around(dy)[(1 + dx) as usize..][..width];
+                    for ((set, &z), &limit) in sets.iter_mut().zip(source).zip(limits.iter()) {
+                        *set |= ((z < limit) as u8) << bit;
+                    }
+                }
+                let mut changed = false;
+                for (x, (out, &set)) in row.iter_mut().zip(sets.iter()).enumerate() {
+                    let centre = keys[y * width + x];
+                    *out = centre;
+                    if !ENCLOSED[set as usize] {
                         continue;
                     }
-                    let k = keys[ny as usize * width + nx as usize];
-                    neighbours[bit] = k;
-                    occupied |= ((k != EMPTY) as u8) << bit;
-                }
-                if occupied == 0 {
-                    continue;
-                }
-                let replace = if centre == EMPTY {
-                    enclosed(occupied)
-                } else {
-                    let threshold = raster::key_depth(centre);
-                    let mut nearer = 0u8;
-                    for (bit, &k) in neighbours.iter().enumerate() {
-                        let clearly = k != EMPTY
-                            && raster::key_depth(k) * (1.0 + background_ratio) < threshold;
-                        nearer |= (clearly as u8) << bit;
+                    let neighbours = neighbourhood(keys, width, height, x, y);
+                    // Keys order by depth, then index; only equal depths need confidences.
+                    let mut nearest = neighbours.iter().copied().min().unwrap_or(EMPTY);
+                    if neighbours
+                        .iter()
+                        .any(|&k| k >> 32 == nearest >> 32 && k != nearest)
+                    {
+                        nearest = neighbours.iter().copied().fold(EMPTY, |best, k| {
+                            if raster::precedes(k, best, Some(confidences)) {
+                                k
+                            } else {
+                                best
+                            }
+                        });
                     }
-                    enclosed(nearer)
-                };
-                if replace {
-                    let nearest = neighbours.iter().copied().fold(EMPTY, |best, k| {
-                        if raster::precedes(k, best, Some(confidences)) {
-                            k
-                        } else {
-                            best
-                        }
-                    });
                     changed |= nearest != centre;
                     *out = nearest;
                 }
-            }
-            changed
-        })
-        .reduce(|| false, |a, b| a | b);
-    (next, changed)
+                changed
+            },
+        )
+        .reduce(|| false, |a, b| a | b)
 }
 
 /// Turns final keys into the output images.
@@ -909,6 +995,38 @@ mod tests {
         assert_eq!(one.0, four.0);
         assert_eq!(one.1, two.1);
         assert_eq!(one.1, four.1);
+    }
+
+    #[test]
+    fn reused_scratch_memory_does_not_leak_between_renders() {
+        let k = camera(24, 16);
+        let mut big = Cloud::new();
+        pixel_points(
+            &mut big,
+            &k,
+            (0..16).flat_map(|y| (0..24).map(move |x| (x, y))),
+            2.0,
+            [1.0; 3],
+        );
+        let mut small = Cloud::new();
+        pixel_points(&mut small, &k, [(3, 4)].into_iter(), 1.5, [0.5; 3]);
+        let empty = Cloud::new();
+        let config = SplatConfig::default();
+        // Run the renders on one thread so that they share the pooled scratch memory.
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let (first, after_big, after_empty) = pool.install(|| {
+            let first = splat(&small.points(), &k, &Pose::identity(), 24, 16, &config);
+            splat(&big.points(), &k, &Pose::identity(), 24, 16, &config);
+            let after_big = splat(&small.points(), &k, &Pose::identity(), 24, 16, &config);
+            let after_empty = splat(&empty.points(), &k, &Pose::identity(), 24, 16, &config);
+            (first, after_big, after_empty)
+        });
+        assert_eq!(first, after_big);
+        assert_eq!(first.depth.data().iter().filter(|&&z| z > 0.0).count(), 1);
+        assert!(after_empty.depth.data().iter().all(|&z| z == 0.0));
     }
 
     #[test]
