@@ -184,6 +184,13 @@ impl<T: TemporalFusion, S: SpatialFusion> OnlineFuser<T, S> {
         let aligned;
         let depth = if config.scale_alignment.enabled {
             aligned = align_to_static_prior(depth, &prior.depth, &alpha, config);
+            // Alignment may invalidate a pixel (non-positive inverse depth): force α again.
+            resolve_alpha(
+                &mut alpha,
+                &aligned,
+                &prior.depth,
+                config.no_temporal_fusion,
+            );
             &aligned
         } else {
             depth
@@ -306,4 +313,97 @@ fn check_map(
         ));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::doubles::{ConstantLogUncertainty, FixedAlpha};
+
+    /// Θ that answers a map of the wrong size.
+    struct WrongSize;
+
+    impl TemporalFusion for WrongSize {
+        fn alpha(
+            &self,
+            _: &DepthMap,
+            _: &Image<f32>,
+            _: &DepthMap,
+            _: &Image<f32>,
+        ) -> Result<Image<f32>, FusionError> {
+            Ok(Image::new(3, 3, 1))
+        }
+    }
+
+    #[test]
+    fn bad_inputs_and_bad_networks_are_typed_errors() {
+        let k = Intrinsics::new(20.0, 20.0, 7.5, 5.5).unwrap();
+        let depth = Image::filled(16, 12, 1, 2.0f32);
+        let rgb = Image::filled(16, 12, 3, 0.5f32);
+        let mut fuser = OnlineFuser::new(
+            FixedAlpha(0.2),
+            ConstantLogUncertainty(0.0),
+            FusionConfig::default(),
+        )
+        .unwrap();
+        let small_rgb = Image::filled(15, 12, 3, 0.5f32);
+        assert!(matches!(
+            fuser.step(&small_rgb, &depth, &Pose::identity(), &k),
+            Err(FusionError::Input(_))
+        ));
+        assert_eq!(fuser.frames_done(), 0, "a refused frame changes nothing");
+        let bad_k = Intrinsics { fx: -1.0, ..k };
+        assert!(matches!(
+            fuser.step(&rgb, &depth, &Pose::identity(), &bad_k),
+            Err(FusionError::Input(_))
+        ));
+
+        let mut fuser = OnlineFuser::new(
+            WrongSize,
+            ConstantLogUncertainty(0.0),
+            FusionConfig::default(),
+        )
+        .unwrap();
+        let error = fuser.step(&rgb, &depth, &Pose::identity(), &k).unwrap_err();
+        assert!(
+            matches!(
+                error,
+                FusionError::Network {
+                    network: "temporal",
+                    ..
+                }
+            ),
+            "{error}"
+        );
+
+        let config = FusionConfig {
+            z_near: -1.0,
+            ..FusionConfig::default()
+        };
+        assert!(matches!(
+            OnlineFuser::new(FixedAlpha(0.2), ConstantLogUncertainty(0.0), config),
+            Err(FusionError::Config(_))
+        ));
+    }
+
+    #[test]
+    fn the_first_frame_keeps_its_input_and_seeds_the_cloud() {
+        let k = Intrinsics::new(20.0, 20.0, 7.5, 5.5).unwrap();
+        let mut depth = Image::filled(16, 12, 1, 2.0f32);
+        depth.set(4, 4, 0, 0.0);
+        let rgb = Image::filled(16, 12, 3, 0.5f32);
+        let mut fuser = OnlineFuser::new(
+            FixedAlpha(0.2),
+            ConstantLogUncertainty(0.0),
+            FusionConfig::default(),
+        )
+        .unwrap();
+        let out = fuser.step(&rgb, &depth, &Pose::identity(), &k).unwrap();
+        // d_p = d_t, so d_f = d_o = d_t; the one invalid pixel stays invalid.
+        assert_eq!(out.prior_depth, depth);
+        assert_eq!(out.fused, depth);
+        assert_eq!(out.point_count, 16 * 12 - 1);
+        fuser.reset();
+        assert!(fuser.point_cloud().is_empty());
+    }
 }
