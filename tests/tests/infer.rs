@@ -344,4 +344,22 @@ fn infer_accepts_a_bundle_imported_from_the_release_layout() {
         serde_json::from_str(&std::fs::read_to_string(root.join("out/summary.json")).unwrap())
             .unwrap();
     assert_eq!(summary["config"]["match_supersampling"], 2);
+
+    // `tcod export` takes release checkpoints too, and says where they came from.
+    let exported = root.join("exported");
+    run_ok(&[
+        "export",
+        "--temporal",
+        parity.join("temporal_release_layout.pt").to_str().unwrap(),
+        "--spatial",
+        parity.join("spatial_release_layout.pt").to_str().unwrap(),
+        "--out",
+        exported.to_str().unwrap(),
+    ]);
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(exported.join("manifest.json")).unwrap())
+            .unwrap();
+    assert_eq!(manifest["temporal"]["source"]["kind"], "release-import");
+    assert_eq!(manifest["spatial"]["norm"], "layer");
+    assert!(infer_point_count(&sequence, &exported, &root.join("out3")) > 0);
 }

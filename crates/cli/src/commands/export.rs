@@ -8,6 +8,7 @@ use anyhow::Context;
 use tcod_fusion::bundle::set_manifest_config;
 use tcod_fusion::FusionConfig;
 use tcod_nets::bundle::{SPATIAL_FILE, TEMPORAL_FILE};
+use tcod_nets::weights::{detect_format, WeightFormat};
 use tcod_nets::{
     BundleManifest, Device, ModelBundle, NetEntry, NormKind, Precision, SpatialFusionNet,
     TemporalFusionNet, WeightSource,
@@ -32,8 +33,9 @@ pub struct Args {
     /// Store the weights in half precision (f16) to halve the bundle's size.
     #[arg(long)]
     half: bool,
-    /// Fusion settings (TOML, see FusionConfig) to store in the bundle's manifest; default:
-    /// the release's values.
+    /// Fusion settings to store in the bundle's manifest: TOML, every key optional (e.g.
+    /// `no_global_pc = true`); the full list with its defaults is the `fusion` object this
+    /// command writes into manifest.json. Default: the release's values.
     #[arg(long)]
     config: Option<PathBuf>,
     /// Bundle directory to write (manifest.json, temporal.safetensors, spatial.safetensors).
@@ -66,14 +68,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                     spatial_path.display()
                 )
             })?;
-            let source = |path: &Path| WeightSource::TcodTrain {
-                checkpoint: Some(path.display().to_string()),
-            };
-            (
-                temporal,
-                spatial,
-                [source(temporal_path), source(spatial_path)],
-            )
+            let sources = [weight_source(temporal_path)?, weight_source(spatial_path)?];
+            (temporal, spatial, sources)
         }
         _ => {
             let temporal = TemporalFusionNet::new(NormKind::Layer, &device);
@@ -110,4 +106,19 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// A PyTorch checkpoint is the authors' release; anything else was written by tcod.
+fn weight_source(path: &Path) -> anyhow::Result<WeightSource> {
+    let format = detect_format(path).with_context(|| format!("reading {}", path.display()))?;
+    let name = path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    Ok(match format {
+        WeightFormat::Pytorch => WeightSource::ReleaseImport { files: vec![name] },
+        WeightFormat::Safetensors | WeightFormat::BurnRecord => WeightSource::TcodTrain {
+            checkpoint: Some(path.display().to_string()),
+        },
+    })
 }

@@ -37,7 +37,8 @@ pub struct Args {
     /// α | β | γ, one colour range per sequence).
     #[arg(long, value_enum, value_delimiter = ',', default_value = "exr,ply")]
     save: Vec<Save>,
-    /// Fusion settings (TOML, see FusionConfig); replaces the settings stored in the bundle.
+    /// Fusion settings (TOML, every key optional, as for `tcod export --config`); replaces the
+    /// settings stored in the bundle.
     #[arg(long)]
     config: Option<PathBuf>,
     /// Print the mean time per frame of each stage (splat, Θ, Φ ×2, update, …) at the end.
