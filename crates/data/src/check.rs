@@ -15,15 +15,16 @@
 //! is paired with the *farthest* frame up to [`CheckOptions::max_gap`] (30) frames later whose view
 //! still holds at least [`CheckOptions::min_overlap`] of the source points (judged with the
 //! stored poses); when no gap reaches it, the best-overlapping gap is used and a warning says so.
-//! At most [`CheckOptions::max_pairs`] source frames are used, spread evenly over the sequence,
+//! Source frames too close to the end to reach half the longest gap are left out. At most
+//! [`CheckOptions::max_pairs`] source frames are used, spread evenly over the sequence,
 //! and at most [`CheckOptions::max_points_per_pair`] points per pair (every k-th valid pixel).
 //!
 //! A slowly moving camera is thus compared over a long gap, a fast one over a short gap.
 //!
 //! **Conventions.** The same pairs are also evaluated with the poses reinterpreted (inverted, in
 //! OpenGL axes, or both; see [`PoseHypothesis`]). When one reinterpretation reprojects
-//! [`CheckOptions::convention_ratio`] (3) times better than the stored poses, and the stored
-//! error is above the noise floor [`CheckOptions::convention_floor`] (0.5 %), a warning names
+//! [`CheckOptions::convention_ratio`] (1.5) times better than the stored poses, and the stored
+//! error is above the noise floor [`CheckOptions::convention_floor`] (0.1 %), a warning names
 //! that convention: a slow camera can make a wrong convention cost only a few percent, so the
 //! comparison, not the size of the error alone, decides. Otherwise, a stored error above
 //! [`CheckOptions::max_error`] gives a warning that the static scene does not reproject.
@@ -67,9 +68,9 @@ pub struct CheckOptions {
     /// Median relative error above which the sequence gets a warning; `None`: 0.02 when the
     /// check runs on ground truth, 0.05 on the (noisier) input depth.
     pub max_error: Option<f64>,
-    /// How many times better a reinterpretation of the poses must reproject to be named (3).
+    /// How many times better a reinterpretation of the poses must reproject to be named (1.5).
     pub convention_ratio: f64,
-    /// Stored-pose error below which no convention is questioned (0.005).
+    /// Stored-pose error below which no convention is questioned (0.001).
     pub convention_floor: f64,
     /// Frames with fewer valid depth pixels than this fraction get a warning (0.1).
     pub min_valid_fraction: f64,
@@ -86,8 +87,8 @@ impl Default for CheckOptions {
             max_points_per_pair: 20_000,
             interpolation: Interpolation::Bilinear,
             max_error: None,
-            convention_ratio: 3.0,
-            convention_floor: 0.005,
+            convention_ratio: 1.5,
+            convention_floor: 0.001,
             min_valid_fraction: 0.1,
             min_points: 500,
         }
@@ -225,7 +226,7 @@ pub fn check_sequence_with_progress(
     progress: &ProgressBar,
 ) -> Result<CheckReport, DataError> {
     let frames = seq.frame_count();
-    let sources = source_frames(frames, options.max_pairs);
+    let sources = source_frames(frames, options.max_gap, options.max_pairs);
     progress.set_length((frames + sources.len()) as u64);
     seq.verify_with_progress(progress)?;
     let intrinsics = *seq.intrinsics();
@@ -365,10 +366,15 @@ pub fn check_sequence_with_progress(
                 .map_or("nothing comparable".to_string(), |e| {
                     format!("{:.1}%", e * 100.0)
                 });
+            let or_estimates = if seq.has_gt() {
+                ""
+            } else {
+                ", or input depth that is inconsistent between frames (as per-frame monocular estimates are)"
+            };
             warnings.push(format!(
                 "the static scene does not reproject between frames: median relative depth error {stored_text} \
                  (above {:.0}%) and no other pose convention fits better; suspect wrong poses, wrong \
-                 intrinsics or depth in the wrong units",
+                 intrinsics or depth in the wrong units{or_estimates}",
                 max_error * 100.0
             ));
         }
@@ -460,12 +466,15 @@ impl FrameLoader<'_> {
     }
 }
 
-/// Up to `max_pairs` source frames, spread evenly over `0..frames-1`.
-fn source_frames(frames: usize, max_pairs: usize) -> Vec<usize> {
+/// Up to `max_pairs` source frames, spread evenly over those that have at least half the
+/// longest possible gap (`min(max_gap, frames − 1)`) of frames after them: the last frames could
+/// only be compared over short gaps, where a wrong convention hides in the depth noise.
+fn source_frames(frames: usize, max_gap: usize, max_pairs: usize) -> Vec<usize> {
     if frames < 2 || max_pairs == 0 {
         return Vec::new();
     }
-    let last = frames - 2;
+    let longest = max_gap.clamp(1, frames - 1);
+    let last = frames - 1 - longest.div_ceil(2);
     if last < max_pairs {
         return (0..=last).collect();
     }
@@ -603,9 +612,12 @@ mod tests {
 
     #[test]
     fn source_frames_are_spread_evenly() {
-        assert_eq!(source_frames(1, 10), Vec::<usize>::new());
-        assert_eq!(source_frames(4, 10), vec![0, 1, 2]);
-        assert_eq!(source_frames(101, 3), vec![0, 50, 99]);
+        assert_eq!(source_frames(1, 30, 10), Vec::<usize>::new());
+        assert_eq!(source_frames(2, 30, 10), vec![0]);
+        // Frames 0..=5 have at least 6 of the 11 possible frames after them.
+        assert_eq!(source_frames(12, 30, 64), vec![0, 1, 2, 3, 4, 5]);
+        assert_eq!(source_frames(4, 1, 10), vec![0, 1, 2]);
+        assert_eq!(source_frames(101, 4, 3), vec![0, 49, 98]);
     }
 
     #[test]

@@ -87,6 +87,8 @@ struct Scene {
     store: fn(&Pose) -> Matrix4<f64>,
     with_gt: bool,
     depth_scale: f32,
+    /// Relative amplitude of per-pixel, per-frame noise on the input depth.
+    noise: f32,
 }
 
 impl Scene {
@@ -98,6 +100,7 @@ impl Scene {
             store: |p| *p.world_to_camera(),
             with_gt: true,
             depth_scale: 1.0,
+            noise: 0.0,
         }
     }
 
@@ -111,14 +114,17 @@ impl Scene {
                 for y in 0..H {
                     for x in 0..W {
                         if moving(i, x, y) {
-                            // A near object that moves with the camera.
-                            depth.set(x, y, 0, 0.7 + 0.01 * i as f32);
+                            // A near object moving towards and away from the camera.
+                            depth.set(x, y, 0, 0.7 + 0.3 * (i % 3) as f32);
                             dynamic.set(x, y, 0, 255);
                         }
                     }
                 }
             }
-            let input = depth.map(|d| d * self.depth_scale);
+            let noise = self.noise;
+            let input = Image::from_fn(W, H, 1, |x, y, _| {
+                depth.get(x, y, 0) * self.depth_scale * (1.0 + noise * hash_unit(i, x, y))
+            });
             let stored = Pose::from_world_to_camera((self.store)(pose)).unwrap();
             let name = format!("{i:04}");
             writer
@@ -143,6 +149,14 @@ impl Scene {
     }
 }
 
+/// A fixed pseudo-random number in [-1, 1] per frame and pixel.
+fn hash_unit(i: usize, x: usize, y: usize) -> f32 {
+    let mut h = (i as u64) << 40 ^ (y as u64) << 20 ^ x as u64;
+    h = (h ^ (h >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    h = (h ^ (h >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    ((h ^ (h >> 31)) >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+}
+
 fn error(report: &CheckReport) -> f64 {
     report
         .median_reprojection_error
@@ -156,8 +170,9 @@ fn exact_depth_and_correct_poses_reproject_with_tiny_error() {
     assert!(report.warnings.is_empty(), "{:?}", report.warnings);
     assert_eq!((report.frames, report.width, report.height), (10, W, H));
     assert_eq!(report.depth_source, "gt");
-    assert_eq!(report.pairs_used, 9);
-    assert!(report.points_compared > 9 * W * H / 3);
+    // Frames 0..=4 have at least half of the longest gap (9) after them.
+    assert_eq!(report.pairs_used, 5);
+    assert!(report.points_compared > 5 * W * H / 3);
     // The farthest gap is used where the view still overlaps.
     assert_eq!(report.pairs[0].target, 9);
     assert!(
@@ -198,6 +213,29 @@ fn camera_to_world_poses_are_named_even_for_a_slow_camera() {
         assert_eq!(fixed.hypothesis, PoseHypothesis::CameraToWorld);
         assert!(fixed.median_reprojection_error.unwrap() < 1e-3);
     }
+}
+
+#[test]
+fn a_wrong_convention_is_named_through_noisy_input_depth() {
+    // No ground truth, ±4 % depth noise, a camera moving 5 mm and 0.14° per frame: the wrong
+    // convention costs only about twice the noise level.
+    let mut scene = Scene::new(trajectory(16, 0.005, 0.0025));
+    scene.with_gt = false;
+    scene.noise = 0.04;
+    let clean = scene.check();
+    assert!(
+        error(&clean) > 0.005 && error(&clean) < 0.05,
+        "noise shows but stays below the threshold: {clean:#?}"
+    );
+    assert!(clean.warnings.is_empty(), "{:?}", clean.warnings);
+    scene.store = |p| inverted(p.world_to_camera());
+    let report = scene.check();
+    assert_eq!(report.warnings.len(), 1, "{report:#?}");
+    assert!(
+        report.warnings[0].contains("camera-to-world matrices stored as world-to-camera"),
+        "{:?}",
+        report.warnings
+    );
 }
 
 #[test]
@@ -259,8 +297,9 @@ fn wrong_intrinsics_give_the_generic_warning() {
         .is_empty());
 }
 
-fn big_moving_region(i: usize, x: usize, _y: usize) -> bool {
-    x >= 4 + i && x < 44 + i
+/// An object that stays in view (the camera follows it) and covers 5/8 of every frame.
+fn big_moving_region(_i: usize, x: usize, _y: usize) -> bool {
+    (4..44).contains(&x)
 }
 
 #[test]
