@@ -386,3 +386,23 @@ fn reads_the_reference_room_sequence() {
         }
     }
 }
+
+#[test]
+fn reference_npy_and_flo_files_re_encode_byte_for_byte() {
+    let Some(dir) = reference_room() else { return };
+    // Written by NumPy and by a Middlebury writer: ours must produce the very same bytes.
+    let npy_path = dir.join("gt/000003.npy");
+    let original = std::fs::read(&npy_path).unwrap();
+    let depth = tcod_data::formats::npy::read_npy(&npy_path).unwrap();
+    assert_eq!(tcod_data::formats::npy::encode_npy(&depth), original);
+
+    let flo_path = dir.join("flow/000002.flo");
+    let flow = tcod_data::formats::flo::read_flo(&flo_path).unwrap();
+    let out = tempfile::tempdir().unwrap();
+    let written = out.path().join("f.flo");
+    tcod_data::formats::flo::write_flo(&written, &flow).unwrap();
+    assert_eq!(
+        std::fs::read(&written).unwrap(),
+        std::fs::read(&flo_path).unwrap()
+    );
+}
