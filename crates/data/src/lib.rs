@@ -1,5 +1,15 @@
 //! Data for tcod: file formats, native sequences and their reprojection check, synthetic scenes.
 //! No burn here.
+//!
+//! - [`formats`]: one module per file format (npy, 16-bit PNG, colour PNG/JPEG and masks, flo,
+//!   EXR, PFM, Sintel dpt/cam, PLY), readers and writers on [`tcod_geometry::Image`], and the
+//!   [`DepthFormat`] dispatch of native sequences.
+//! - [`sequence`]: the native sequence folder (SPEC §4): [`Sequence`] reads and validates it and
+//!   loads frames lazily, [`SequenceWriter`] writes one.
+//! - [`check`]: the reprojection check behind `tcod check`.
+//! - [`synth`]: ray-cast synthetic sequences with exact ground truth.
+//!
+//! Every fallible function returns [`DataError`], which names the file and the problem.
 
 pub mod check;
 pub mod error;
