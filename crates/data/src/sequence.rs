@@ -13,7 +13,8 @@
 //! `EXT` is one of [`DepthFormat`]'s extensions, found by looking at the first frame's files.
 //!
 //! [`Sequence::open`] reads and validates `sequence.json` only (frame names unique, non-empty
-//! and safe as file names; poses finite, invertible and rigid; intrinsics valid) and notes which
+//! and safe as file names; poses finite, invertible and rigid, with a bottom row within 1e-9 of
+//! `[0, 0, 0, 1]`; intrinsics valid) and notes which
 //! optional folders exist. Frames are loaded lazily, one file per call, and every image is
 //! checked against the size `sequence.json` gives. Frame indices out of range panic, like slice
 //! indexing; everything that depends on the files is a [`DataError`].
@@ -96,13 +97,28 @@ impl SequenceMeta {
                     format!("frame {i}: duplicate frame name {:?}", frame.name),
                 ));
             }
-            let pose = Pose::from_row_major(&frame.world_to_camera).map_err(|e| {
-                DataError::invalid(path, format!("frame {i} ({:?}): bad pose: {e}", frame.name))
-            })?;
+            let pose =
+                Pose::from_row_major(&snap_bottom_row(frame.world_to_camera)).map_err(|e| {
+                    DataError::invalid(path, format!("frame {i} ({:?}): bad pose: {e}", frame.name))
+                })?;
             poses.push(pose);
         }
         Ok(poses)
     }
+}
+
+/// How far the bottom row of a stored pose may be from `[0, 0, 0, 1]` and still count as it.
+pub const BOTTOM_ROW_TOLERANCE: f64 = 1e-9;
+
+/// Matrices inverted by other tools often end in `1.0000000000000002` or `-1e-17`: such a
+/// bottom row, within [`BOTTOM_ROW_TOLERANCE`] of `[0, 0, 0, 1]`, is set to it exactly (the pose
+/// checks of `tcod_geometry::Pose` want it exact). Anything farther is left for them to reject.
+fn snap_bottom_row(mut m: [f64; 16]) -> [f64; 16] {
+    let ideal = [0.0, 0.0, 0.0, 1.0];
+    if (0..4).all(|c| (m[12 + c] - ideal[c]).abs() <= BOTTOM_ROW_TOLERANCE) {
+        m[12..].copy_from_slice(&ideal);
+    }
+    m
 }
 
 /// Why a frame name cannot name files, or `Ok` when it can: non-empty, at most 200 bytes of

@@ -264,6 +264,21 @@ fn open_rejects_duplicate_names_bad_poses_and_unsafe_names() {
 }
 
 #[test]
+fn a_bottom_row_off_by_rounding_is_accepted_and_a_wrong_one_is_not() {
+    let dir = tempfile::tempdir().unwrap();
+    write_sequence(dir.path(), DepthFormat::Npy, 2);
+    rewrite_json(dir.path(), |m| {
+        m.frames[1].world_to_camera[15] = 1.0000000000000002;
+        m.frames[1].world_to_camera[12] = -1e-17;
+    });
+    let seq = Sequence::open(dir.path()).unwrap();
+    assert_eq!(seq.pose(1).world_to_camera()[(3, 3)], 1.0);
+    assert_eq!(seq.pose(1).world_to_camera()[(3, 0)], 0.0);
+    rewrite_json(dir.path(), |m| m.frames[1].world_to_camera[14] = 1e-3);
+    assert!(open_error(dir.path()).contains("bottom row"));
+}
+
+#[test]
 fn open_rejects_a_non_rigid_pose_and_bad_intrinsics() {
     let dir = tempfile::tempdir().unwrap();
     write_sequence(dir.path(), DepthFormat::Npy, 2);
