@@ -41,9 +41,10 @@ pub struct FusionConfig {
     pub z_far: f32,
     /// Hole-filling passes of the splat (SPEC §1 step 1). Release: 2.
     pub hole_filling_iterations: usize,
-    /// Background removal of the splat: an occupied pixel is a background point when every
-    /// one-sided mask holds a neighbour nearer than `background_ratio ×` its depth. `None` keeps
-    /// the geometry crate's documented default.
+    /// Background removal of the splat: an occupied pixel of depth z is a background point
+    /// when every one-sided mask holds a neighbour with `z_n·(1 + background_ratio) < z`.
+    /// `None` keeps the geometry crate's documented default (0.1).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub background_ratio: Option<f32>,
     /// ε: points with ρ below this are removed after the update. Paper: 3e-2.
     pub min_point_confidence: f32,
