@@ -172,20 +172,18 @@ pub(crate) struct ConfidenceRule<'a> {
     pub minimum: f32,
 }
 
-/// The first pass's output of one group: per band, the band-local slot and key of each point.
+/// The first pass's output of one group: per band, `[band-local slot, depth bits, point
+/// index]` of each point (one 12-byte entry, so one write stream per band).
 #[derive(Default)]
 struct GroupBins {
-    slots: Vec<Vec<u32>>,
-    keys: Vec<Vec<u64>>,
+    bands: Vec<Vec<[u32; 3]>>,
 }
 
 impl GroupBins {
     /// Empties the bins for `bands` bands, keeping their memory.
     fn reset(&mut self, bands: usize) {
-        self.slots.resize_with(bands, Vec::new);
-        self.keys.resize_with(bands, Vec::new);
-        self.slots.iter_mut().for_each(Vec::clear);
-        self.keys.iter_mut().for_each(Vec::clear);
+        self.bands.resize_with(bands, Vec::new);
+        self.bands.iter_mut().for_each(Vec::clear);
     }
 }
 
@@ -270,7 +268,8 @@ pub(crate) fn rasterise(
         assert_eq!(rule.confidences.len(), count, "one confidence per point");
     }
     let bands = Bands::new(projector.fine_width, projector.fine_height);
-    let groups = rayon::current_num_threads()
+    // A few groups per thread, so that work stealing evens out a thread that gets less CPU.
+    let groups = (4 * rayon::current_num_threads())
         .min(MAX_GROUPS)
         .min(count.div_ceil(MIN_POINTS_PER_GROUP))
         .max(1);
@@ -336,7 +335,8 @@ pub(crate) fn rasterise(
         .enumerate()
         .for_each(|(band, band_slots)| {
             for group in bins {
-                for (&slot, &candidate) in group.slots[band].iter().zip(&group.keys[band]) {
+                for &[slot, depth_bits, index] in &group.bands[band] {
+                    let candidate = key(f32::from_bits(depth_bits), index);
                     let current = band_slots[slot as usize];
                     // A select, not a branch: the depth comparison is unpredictable.
                     let (depth_new, depth_old) = (candidate >> 32, current >> 32);
@@ -387,8 +387,8 @@ fn bin_points(
         let pixel = y * projector.fine_width + x;
         record(local, Some((projected, pixel as u32)));
         let band = y >> bands.shift;
-        bins.slots[band].push((pixel - band * bands.slots_per_band) as u32);
-        bins.keys[band].push(key(projected[2], index as u32));
+        let slot = (pixel - band * bands.slots_per_band) as u32;
+        bins.bands[band].push([slot, projected[2].to_bits(), index as u32]);
     }
 }
 
