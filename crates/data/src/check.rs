@@ -28,6 +28,14 @@
 //! that convention: a slow camera can make a wrong convention cost only a few percent, so the
 //! comparison, not the size of the error alone, decides. Otherwise, a stored error above
 //! [`CheckOptions::max_error`] gives a warning that the static scene does not reproject.
+//!
+//! **Flow.** When the sequence has `flow/` and the poses pass, the stored flow is compared with
+//! the rigid flow of the static scene as well (see [`FlowReport`]): a backward flow or a flow
+//! that does not match gets a warning.
+
+mod flow;
+
+pub use flow::{FlowCheckOptions, FlowReport, UNKNOWN_FLOW_THRESHOLD};
 
 use crate::error::DataError;
 use crate::sequence::Sequence;
@@ -76,6 +84,8 @@ pub struct CheckOptions {
     pub min_valid_fraction: f64,
     /// Fewer compared points than this in total gets a warning (500).
     pub min_points: usize,
+    /// The comparison of `flow/` with the rigid flow.
+    pub flow: FlowCheckOptions,
 }
 
 impl Default for CheckOptions {
@@ -91,6 +101,7 @@ impl Default for CheckOptions {
             convention_floor: 0.001,
             min_valid_fraction: 0.1,
             min_points: 500,
+            flow: FlowCheckOptions::default(),
         }
     }
 }
@@ -185,6 +196,8 @@ pub struct CheckReport {
     pub pairs: Vec<PairResult>,
     /// Every pose hypothesis, the stored one first.
     pub hypotheses: Vec<HypothesisResult>,
+    /// The comparison of `flow/` with the rigid flow; `None` without flow.
+    pub flow: Option<FlowReport>,
     /// Empty when all is well.
     pub warnings: Vec<String>,
 }
@@ -354,8 +367,10 @@ pub fn check_sequence_with_progress(
     let max_error = options
         .max_error
         .unwrap_or(if seq.has_gt() { 0.02 } else { 0.05 });
+    let mut poses_pass = true;
     if let Some(named) = named_convention(&hypotheses, enough_points, options) {
         warnings.push(named);
+        poses_pass = false;
     } else {
         let bad = match median_reprojection_error {
             Some(error) => error > max_error,
@@ -377,7 +392,17 @@ pub fn check_sequence_with_progress(
                  intrinsics or depth in the wrong units{or_estimates}",
                 max_error * 100.0
             ));
+            poses_pass = false;
         }
+    }
+
+    // Flow is judged against the poses, so only when they pass.
+    let flow = flow::compare_flow(seq, &options.flow)?;
+    if let (true, Some(warning)) = (
+        poses_pass,
+        flow.as_ref().and_then(|f| f.warning(&options.flow)),
+    ) {
+        warnings.push(warning);
     }
 
     Ok(CheckReport {
@@ -394,6 +419,7 @@ pub fn check_sequence_with_progress(
         points_compared: stored.points_compared,
         pairs,
         hypotheses,
+        flow,
         warnings,
     })
 }
@@ -445,14 +471,7 @@ struct FrameLoader<'a> {
 impl FrameLoader<'_> {
     fn get(&mut self, i: usize) -> Result<&FrameDepth, DataError> {
         if !self.cache.contains_key(&i) {
-            let depth = match self.seq.read_gt(i)? {
-                Some(gt) => gt,
-                None => self.seq.read_depth(i)?,
-            };
-            let frame = FrameDepth {
-                depth,
-                dynamic: self.seq.read_dynamic(i)?,
-            };
+            let frame = load_frame_depth(self.seq, i)?;
             if frame.valid_fraction() < self.options.min_valid_fraction {
                 self.thin_frames.push(i);
             }
@@ -464,6 +483,18 @@ impl FrameLoader<'_> {
     fn evict_before(&mut self, first_needed: usize) {
         self.cache = self.cache.split_off(&first_needed);
     }
+}
+
+/// The depth the check uses for frame `i` (ground truth when present) and its dynamic mask.
+fn load_frame_depth(seq: &Sequence, i: usize) -> Result<FrameDepth, DataError> {
+    let depth = match seq.read_gt(i)? {
+        Some(gt) => gt,
+        None => seq.read_depth(i)?,
+    };
+    Ok(FrameDepth {
+        depth,
+        dynamic: seq.read_dynamic(i)?,
+    })
 }
 
 /// Up to `max_pairs` source frames, spread evenly over those that have at least half the

@@ -89,6 +89,39 @@ struct Scene {
     depth_scale: f32,
     /// Relative amplitude of per-pixel, per-frame noise on the input depth.
     noise: f32,
+    flow: FlowKind,
+}
+
+/// What `flow/` holds.
+#[derive(Clone, Copy, PartialEq)]
+enum FlowKind {
+    None,
+    /// The forward flow t → t+1, as the format says.
+    Forward,
+    /// The backward flow t+1 → t (on frame t+1's grid), stored by mistake.
+    Backward,
+    /// The forward flow in half-pixels (twice too long).
+    Doubled,
+}
+
+/// The flow of the static scene from a camera at `from` with depth `depth` to one at `to`,
+/// projected point by point.
+fn analytic_flow(depth: &DepthMap, from: &Pose, to: &Pose) -> Image<f32> {
+    let k = intrinsics();
+    let mut flow = Image::new(W, H, 2);
+    for y in 0..H {
+        for x in 0..W {
+            let world = from.camera_to_world_point(&k.unproject(
+                x as f64,
+                y as f64,
+                depth.get(x, y, 0) as f64,
+            ));
+            let (u, v, _) = k.project(&to.world_to_camera_point(&world)).unwrap();
+            flow.set(x, y, 0, (u - x as f64) as f32);
+            flow.set(x, y, 1, (v - y as f64) as f32);
+        }
+    }
+    flow
 }
 
 impl Scene {
@@ -101,6 +134,7 @@ impl Scene {
             with_gt: true,
             depth_scale: 1.0,
             noise: 0.0,
+            flow: FlowKind::None,
         }
     }
 
@@ -125,6 +159,17 @@ impl Scene {
             let input = Image::from_fn(W, H, 1, |x, y, _| {
                 depth.get(x, y, 0) * self.depth_scale * (1.0 + noise * hash_unit(i, x, y))
             });
+            let next = self.poses.get(i + 1);
+            let flow = match (self.flow, next) {
+                (FlowKind::None, _) | (_, None) => None,
+                (FlowKind::Forward, Some(next)) => Some(analytic_flow(&depth, pose, next)),
+                (FlowKind::Doubled, Some(next)) => {
+                    Some(analytic_flow(&depth, pose, next).map(|f| 2.0 * f))
+                }
+                (FlowKind::Backward, Some(next)) => {
+                    Some(analytic_flow(&render_room(next), next, pose))
+                }
+            };
             let stored = Pose::from_world_to_camera((self.store)(pose)).unwrap();
             let name = format!("{i:04}");
             writer
@@ -134,7 +179,7 @@ impl Scene {
                     rgb: &rgb,
                     depth: &input,
                     gt: self.with_gt.then_some(&depth),
-                    flow: None,
+                    flow: flow.as_ref(),
                     dynamic: self.write_mask.then_some(&dynamic),
                 })
                 .unwrap();
@@ -236,6 +281,40 @@ fn a_wrong_convention_is_named_through_noisy_input_depth() {
         "{:?}",
         report.warnings
     );
+}
+
+#[test]
+fn forward_flow_passes_and_backward_or_scaled_flow_is_named() {
+    let mut scene = Scene::new(trajectory(6, 0.05, 0.03));
+    scene.flow = FlowKind::Forward;
+    let report = scene.check();
+    let flow = report.flow.clone().expect("the sequence has flow");
+    assert_eq!(flow.frames_compared, 5);
+    assert!(flow.median_endpoint_error.unwrap() < 0.01, "{flow:?}");
+    assert!(flow.median_rigid_motion.unwrap() > 1.0, "{flow:?}");
+    assert!(report.warnings.is_empty(), "{:?}", report.warnings);
+
+    scene.flow = FlowKind::Backward;
+    let report = scene.check();
+    assert_eq!(report.warnings.len(), 1, "{report:#?}");
+    assert!(
+        report.warnings[0].contains("backward flow"),
+        "{:?}",
+        report.warnings
+    );
+
+    scene.flow = FlowKind::Doubled;
+    let report = scene.check();
+    assert_eq!(report.warnings.len(), 1, "{report:#?}");
+    assert!(
+        report.warnings[0].contains("flow does not match"),
+        "{:?}",
+        report.warnings
+    );
+
+    // Without flow there is no flow report.
+    scene.flow = FlowKind::None;
+    assert!(scene.check().flow.is_none());
 }
 
 #[test]
@@ -393,6 +472,12 @@ fn reference_room_reprojects_exactly_and_its_inverted_poses_are_caught() {
     assert!(error(&report) < 1e-3, "{report:#?}");
     assert!(report.warnings.is_empty(), "{:?}", report.warnings);
     assert!(report.has_dynamic && report.has_flow && report.has_gt);
+    let flow = report.flow.as_ref().unwrap();
+    assert_eq!(flow.frames_compared, 7);
+    assert!(
+        flow.median_endpoint_error.unwrap() < 0.05,
+        "the room's flow is exact: {flow:?}"
+    );
 
     // The same frames with camera-to-world matrices in sequence.json.
     let dir = tempfile::tempdir().unwrap();

@@ -38,7 +38,9 @@ const METHOD: &str = "Method: reads SEQ/sequence.json, checks that every frame f
     frame with the poses and reports the median relative depth error |z - d| / d there. Each frame \
     is paired with the farthest later frame (up to --max-gap) that still sees --min-overlap of its \
     points, so a wrong pose convention shows even when the camera moves slowly. The poses are also \
-    tried inverted and in OpenGL axes; a warning names the convention that fits much better.";
+    tried inverted and in OpenGL axes; a warning names the convention that fits much better. When \
+    flow/ exists and the poses pass, the stored flow is compared with the rigid flow of the static \
+    scene (a backward or mis-scaled flow gets a warning).";
 
 /// Arguments of `tcod check`.
 #[derive(clap::Args)]
@@ -143,6 +145,15 @@ fn print_summary(dir: &std::path::Path, report: &CheckReport) {
         })
         .collect();
     println!("            (poses read {})", others.join(", "));
+    if let Some(flow) = &report.flow {
+        let px = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{v:.3} px"));
+        println!(
+            "flow        median endpoint error {} against the rigid motion ({} median) over {} frames",
+            px(flow.median_endpoint_error),
+            px(flow.median_rigid_motion),
+            flow.frames_compared
+        );
+    }
     if report.warnings.is_empty() {
         println!("warnings    none");
     } else {
