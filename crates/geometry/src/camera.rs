@@ -125,10 +125,8 @@ impl Pose {
 
     /// From a world-to-camera matrix; checks it is finite, affine, invertible and rigid.
     pub fn from_world_to_camera(world_to_camera: Matrix4<f64>) -> Result<Self, CameraError> {
-        check_rigid(&world_to_camera)?;
-        let camera_to_world = world_to_camera
-            .try_inverse()
-            .ok_or(CameraError::SingularPose)?;
+        let world_to_camera = checked_rigid(world_to_camera)?;
+        let camera_to_world = invert_rigid(&world_to_camera)?;
         Ok(Self {
             world_to_camera,
             camera_to_world,
@@ -137,10 +135,8 @@ impl Pose {
 
     /// From a camera-to-world matrix (the convention of ScanNet and most SLAM outputs).
     pub fn from_camera_to_world(camera_to_world: Matrix4<f64>) -> Result<Self, CameraError> {
-        check_rigid(&camera_to_world)?;
-        let world_to_camera = camera_to_world
-            .try_inverse()
-            .ok_or(CameraError::SingularPose)?;
+        let camera_to_world = checked_rigid(camera_to_world)?;
+        let world_to_camera = invert_rigid(&camera_to_world)?;
         Ok(Self {
             world_to_camera,
             camera_to_world,
@@ -235,13 +231,26 @@ impl Pose {
     }
 }
 
-fn check_rigid(m: &Matrix4<f64>) -> Result<(), CameraError> {
+/// How far the bottom row may be from `[0, 0, 0, 1]`: matrices inverted by other tools often
+/// end in `1.0000000000000002`. Within it the row is snapped to the exact value.
+const AFFINE_TOLERANCE: f64 = 1e-9;
+
+/// Checks a rigid transform and returns it with its bottom row exactly `[0, 0, 0, 1]`.
+fn checked_rigid(mut m: Matrix4<f64>) -> Result<Matrix4<f64>, CameraError> {
     if m.iter().any(|v| !v.is_finite()) {
         return Err(CameraError::NonFinitePose);
     }
     let bottom = [m[(3, 0)], m[(3, 1)], m[(3, 2)], m[(3, 3)]];
-    if bottom != [0.0, 0.0, 0.0, 1.0] {
+    let ideal = [0.0, 0.0, 0.0, 1.0];
+    if bottom
+        .iter()
+        .zip(ideal)
+        .any(|(v, i)| (v - i).abs() > AFFINE_TOLERANCE)
+    {
         return Err(CameraError::NotAffine(bottom));
+    }
+    for (c, value) in ideal.into_iter().enumerate() {
+        m[(3, c)] = value;
     }
     let r = m.fixed_view::<3, 3>(0, 0);
     if r.determinant().abs() < 1e-12 {
@@ -253,7 +262,16 @@ fn check_rigid(m: &Matrix4<f64>) -> Result<(), CameraError> {
     if worst > RIGIDITY_TOLERANCE {
         return Err(CameraError::NotRigid(worst));
     }
-    Ok(())
+    Ok(m)
+}
+
+/// The inverse of a checked rigid transform, with its bottom row exactly `[0, 0, 0, 1]`.
+fn invert_rigid(m: &Matrix4<f64>) -> Result<Matrix4<f64>, CameraError> {
+    let mut inverse = m.try_inverse().ok_or(CameraError::SingularPose)?;
+    for (c, value) in [0.0, 0.0, 0.0, 1.0].into_iter().enumerate() {
+        inverse[(3, c)] = value;
+    }
+    Ok(inverse)
 }
 
 /// The axis flip between OpenGL/Blender cameras (x right, y up, z backward) and OpenCV cameras
@@ -297,6 +315,12 @@ mod tests {
         let back = pose.camera_to_world_point(&pose.world_to_camera_point(&p));
         assert!((back - p).norm() < 1e-12);
         let again = Pose::from_camera_to_world(*pose.camera_to_world()).unwrap();
+        // An inverse fed back in as a pose is accepted (its bottom row is exact).
+        let swapped = Pose::from_world_to_camera(*pose.camera_to_world()).unwrap();
+        assert_eq!(swapped.camera_to_world()[(3, 3)], 1.0);
+        let mut nearly = *pose.world_to_camera();
+        nearly[(3, 3)] = 1.0 + 2e-16;
+        assert_eq!(Pose::from_world_to_camera(nearly).unwrap(), pose);
         assert!(
             (again.world_to_camera() - pose.world_to_camera())
                 .abs()
