@@ -151,7 +151,9 @@ impl Projector {
         if !(x >= 0.0 && y >= 0.0 && x < self.fine_width as f32 && y < self.fine_height as f32) {
             return None;
         }
-        Some((x as usize, y as usize))
+        // Through i32: a signed conversion is one instruction, an unsigned 64-bit one is
+        // several (the range check above keeps both exact).
+        Some((x as i32 as usize, y as i32 as usize))
     }
 }
 
