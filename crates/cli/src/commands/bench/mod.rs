@@ -2,16 +2,20 @@
 
 use std::process::ExitCode;
 
+mod pipeline;
 mod splat;
 
 #[derive(clap::Subcommand)]
 pub enum BenchCommand {
     /// Splat renderer (s = 1, s = 2) and association pass on a random point cloud, ms per call.
     Splat(splat::Args),
+    /// Time per frame of the whole fusion pipeline (splat, Θ, Φ ×2, update) on a synthetic sequence.
+    Pipeline(pipeline::Args),
 }
 
 pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
     match command {
         BenchCommand::Splat(args) => splat::run(args),
+        BenchCommand::Pipeline(args) => pipeline::run(args),
     }
 }
