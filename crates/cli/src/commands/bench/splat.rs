@@ -99,6 +99,12 @@ fn random_cloud(
     cloud
 }
 
+/// The one-minute load average (Linux), to tell a busy machine's timings from a quiet one's.
+fn load_average() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
+    text.split_whitespace().next()?.parse().ok()
+}
+
 /// Median milliseconds of `repeats` calls of `f`, after one warm-up call.
 fn time_ms<T>(repeats: usize, progress: &ProgressBar, mut f: impl FnMut() -> T) -> f64 {
     std::hint::black_box(f());
@@ -179,6 +185,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         out.depth.data().iter().filter(|&&z| z > 0.0).count() as f64 / (width * height) as f64
     };
     let threads = rayon::current_num_threads();
+    let load = load_average();
     match args.format {
         Format::Json => {
             let report = serde_json::json!({
@@ -192,12 +199,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 "associate_s2_ms": associate_s2,
                 "target_s1_ms": TARGET_S1_MS,
                 "coverage_s1": coverage,
+                "load_average_1min": load,
             });
             println!("{}", serde_json::to_string_pretty(&report)?);
         }
         Format::Text => {
             println!(
-                "splat benchmark: {} points into {width}x{height}, {threads} threads, median of {} calls",
+                "splat benchmark: {} points into {width}x{height}, rayon threads: {threads}, median of {} calls",
                 args.points, args.repeats
             );
             let verdict = if splat_s1 <= TARGET_S1_MS {
@@ -211,6 +219,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             println!("  splat s=2       {splat_s2:8.2} ms");
             println!("  associate s=2   {associate_s2:8.2} ms");
             println!("  s=1 coverage    {:8.1} %", 100.0 * coverage);
+            if let Some(load) = load {
+                println!(
+                    "  load average    {load:8.2}   (other work on the machine slows every figure)"
+                );
+            }
         }
     }
     Ok(ExitCode::SUCCESS)
