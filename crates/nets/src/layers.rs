@@ -86,7 +86,34 @@ pub fn same_conv(
 
 /// Runs an `rconv`: reflection padding by one pixel, then the unpadded 3×3 convolution.
 pub fn reflect_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
-    conv.forward(x.pad((1, 1, 1, 1), PadMode::Reflect))
+    conv.forward(reflect_pad1(x))
+}
+
+/// Reflection padding by one pixel on every side (PyTorch's `ReflectionPad2d(1)`).
+///
+/// Built from two concatenations: burn-flex has no native pad kernel, and its generic one is
+/// several times slower than copying, which mattered for a network made of padded convolutions.
+pub fn reflect_pad1(x: Tensor<4>) -> Tensor<4> {
+    let [_, _, height, width] = x.dims();
+    if height < 2 || width < 2 {
+        return x.pad((1, 1, 1, 1), PadMode::Reflect);
+    }
+    let x = Tensor::cat(
+        vec![
+            x.clone().narrow(2, 1, 1),
+            x.clone(),
+            x.narrow(2, height - 2, 1),
+        ],
+        2,
+    );
+    Tensor::cat(
+        vec![
+            x.clone().narrow(3, 1, 1),
+            x.clone(),
+            x.narrow(3, width - 2, 1),
+        ],
+        3,
+    )
 }
 
 /// Two normalised `rconv`s: `rconv(i→m), N, ReLU, rconv(m→o), N, act`, the unit every U-Net
@@ -195,13 +222,101 @@ pub fn resize_bilinear(x: Tensor<4>, size: [usize; 2], align_corners: bool) -> T
 }
 
 /// `up`: bilinear ×2.
+///
+/// With `align_corners=false` the weights are fixed, `out[2i] = ¼x[i−1] + ¾x[i]` and
+/// `out[2i+1] = ¾x[i] + ¼x[i+1]` (indices clamped), and it is computed separably that way: the
+/// same result as PyTorch's (to rounding), several times faster on burn-flex than its generic
+/// kernel. `align_corners=true` uses burn's `interpolate`.
 pub fn upsample2(x: Tensor<4>, align_corners: bool) -> Tensor<4> {
     let [_, _, height, width] = x.dims();
-    resize_bilinear(x, [2 * height, 2 * width], align_corners)
+    if align_corners {
+        return resize_bilinear(x, [2 * height, 2 * width], true);
+    }
+    upsample2_dim(upsample2_dim(x, 3), 2)
+}
+
+/// Bilinear ×2 (`align_corners=false`) along `dim`.
+fn upsample2_dim(x: Tensor<4>, dim: usize) -> Tensor<4> {
+    let mut dims = x.dims();
+    let size = dims[dim];
+    let three_quarters = x.clone().mul_scalar(0.75);
+    let (previous, next) = if size > 1 {
+        let previous = Tensor::cat(
+            vec![
+                x.clone().narrow(dim, 0, 1),
+                x.clone().narrow(dim, 0, size - 1),
+            ],
+            dim,
+        );
+        let next = Tensor::cat(
+            vec![
+                x.clone().narrow(dim, 1, size - 1),
+                x.narrow(dim, size - 1, 1),
+            ],
+            dim,
+        );
+        (previous, next)
+    } else {
+        (x.clone(), x)
+    };
+    let even = three_quarters.clone() + previous.mul_scalar(0.25);
+    let odd = three_quarters + next.mul_scalar(0.25);
+    // Interleave: stack on a new axis right after `dim`, then merge the two.
+    let stacked: Tensor<5> = Tensor::stack(vec![even, odd], dim + 1);
+    dims[dim] = 2 * size;
+    stacked.reshape(dims)
 }
 
 /// `down`: bilinear ×½ with `align_corners=false` (for even sizes, the mean of each 2×2 block).
 pub fn downsample2(x: Tensor<4>) -> Tensor<4> {
     let [_, _, height, width] = x.dims();
     resize_bilinear(x, [height / 2, width / 2], false)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::Distribution;
+
+    fn max_abs_diff(a: Tensor<4>, b: Tensor<4>) -> f32 {
+        assert_eq!(a.dims(), b.dims());
+        let a = crate::input::tensor_to_vec(a).unwrap();
+        let b = crate::input::tensor_to_vec(b).unwrap();
+        a.iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f32::max)
+    }
+
+    fn random(dims: [usize; 4]) -> Tensor<4> {
+        Tensor::random(dims, Distribution::Normal(0.0, 1.0), &Device::flex())
+    }
+
+    #[test]
+    fn fast_reflect_pad_matches_burn() {
+        for dims in [[1, 3, 6, 8], [2, 2, 5, 3], [1, 1, 2, 2]] {
+            let x = random(dims);
+            let expected = x.clone().pad((1, 1, 1, 1), PadMode::Reflect);
+            assert_eq!(max_abs_diff(reflect_pad1(x), expected), 0.0);
+        }
+    }
+
+    #[test]
+    fn max_pool_pads_with_minus_infinity() {
+        // All-negative input: a zero padding would win the max at the borders.
+        let x = random([1, 2, 4, 6]).abs().neg().sub_scalar(1.0);
+        let pooled = crate::input::tensor_to_vec(max_pool(x.clone())).unwrap();
+        assert_eq!(max_pool(x).dims(), [1, 2, 2, 3]);
+        assert!(pooled.iter().all(|v| *v <= -1.0));
+    }
+
+    #[test]
+    fn fast_upsample_matches_interpolate() {
+        for dims in [[1, 3, 4, 6], [2, 1, 1, 3], [1, 2, 5, 1]] {
+            let x = random(dims);
+            let [_, _, h, w] = dims;
+            let expected = resize_bilinear(x.clone(), [2 * h, 2 * w], false);
+            assert!(max_abs_diff(upsample2(x, false), expected) < 1e-6);
+        }
+    }
 }

@@ -2,11 +2,14 @@
 
 use std::process::ExitCode;
 
+mod nets;
 mod pipeline;
 mod splat;
 
 #[derive(clap::Subcommand)]
 pub enum BenchCommand {
+    /// Forward-pass time of the fusion networks Θ and Φ, and their effective GMAC/s.
+    Nets(nets::Args),
     /// Splat renderer (s = 1, s = 2) and association pass on a random point cloud, ms per call.
     Splat(splat::Args),
     /// Time per frame of the whole fusion pipeline (splat, Θ, Φ ×2, update) on a synthetic sequence.
@@ -15,6 +18,7 @@ pub enum BenchCommand {
 
 pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
     match command {
+        BenchCommand::Nets(args) => nets::run(args),
         BenchCommand::Splat(args) => splat::run(args),
         BenchCommand::Pipeline(args) => pipeline::run(args),
     }
