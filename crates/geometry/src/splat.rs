@@ -30,6 +30,12 @@
 //!
 //!    Each iteration decides every pixel from the state at its start (so it is deterministic
 //!    and parallel); iterations stop early when one changes nothing.
+//!
+//! Cost (`tcod bench splat`, 1,000,000 uniformly random points into 512×512, s = 1): about 26 ms
+//! of CPU per call on one core of the project's 2-core machine, about half of it in the
+//! Z-buffer (see `raster.rs`), a quarter in hole filling (random depths make half the pixels
+//! background points) and the rest gathering colours of random points. Scratch memory is
+//! pooled between calls.
 
 use crate::association::NO_POINT;
 use crate::camera::{Intrinsics, Pose};
