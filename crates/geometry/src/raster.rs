@@ -199,8 +199,6 @@ pub(crate) struct Scratch {
     pub keys: Vec<u64>,
     /// The second buffer of hole filling.
     pub next: Vec<u64>,
-    /// The padded depth plane of hole filling.
-    pub plane: Vec<f32>,
 }
 
 /// Scratch sets kept for reuse (one per concurrent render; more are freed).

@@ -211,11 +211,7 @@ pub fn splat(
     let mut scratch = raster::Scratch::take();
     raster::rasterise(&projector, points.positions, Some(rule), None, &mut scratch);
     let raster::Scratch {
-        slots,
-        keys,
-        next,
-        plane,
-        ..
+        slots, keys, next, ..
     } = &mut scratch;
     raster::reduce_blocks(&projector, slots, Some(points.confidences), keys);
     if config.hole_filling_iterations > 0 {
@@ -224,7 +220,6 @@ pub fn splat(
             let changed = fill_holes_once(
                 keys,
                 next,
-                plane,
                 width,
                 height,
                 config.background_ratio,
@@ -314,94 +309,60 @@ fn neighbourhood(keys: &[u64], width: usize, height: usize, x: usize, y: usize) 
     })
 }
 
-/// Writes the depths of `keys` into `plane`, a `(W+2)×(H+2)` image with a one-pixel border;
-/// empty pixels and the border hold +∞ (so they are never "nearer" than anything).
-fn depth_plane(keys: &[u64], width: usize, height: usize, plane: &mut Vec<f32>) {
-    let padded = width + 2;
-    plane.clear();
-    plane.resize(padded * (height + 2), f32::INFINITY);
-    plane[padded..padded * (height + 1)]
-        .par_chunks_mut(padded)
-        .zip(keys.par_chunks(width.max(1)))
-        .for_each(|(row, keys)| {
-            for (z, &k) in row[1..=width].iter_mut().zip(keys) {
-                *z = if k == EMPTY {
-                    f32::INFINITY
-                } else {
-                    raster::key_depth(k)
-                };
-            }
-        });
-}
-
-/// One pass of hole filling and background removal from `keys` into `next` (both `W×H`);
-/// `plane` is scratch for [`depth_plane`]. Returns whether any pixel changed.
+/// One pass of hole filling and background removal from `keys` into `next` (both `W×H`).
+/// Returns whether any pixel changed.
 ///
-/// Both tests are one comparison per neighbour, `z_n < limit`, with `limit = +∞` for an empty
-/// centre (any occupied neighbour counts) and `limit = z / (1 + ratio)` for an occupied one
-/// (only clearly nearer neighbours count); the comparisons run row by row so that they
-/// vectorise, and the rare replacements then pick the nearest neighbour.
+/// Both tests are one comparison per neighbour on the depth bits of the keys (positive floats
+/// order like their bits): `z_n < limit`, with `limit` above every depth for an empty centre
+/// (any occupied neighbour counts; EMPTY's bits are all ones) and `limit = z · 1/(1 + ratio)`
+/// for an occupied one (only clearly nearer neighbours count). The nearest neighbour is
+/// computed for every pixel and selected, without branches: on noisy input about half the
+/// pixels change, so a branch would be mispredicted half the time.
 fn fill_holes_once(
     keys: &[u64],
     next: &mut [u64],
-    plane: &mut Vec<f32>,
     width: usize,
     height: usize,
     background_ratio: f32,
     confidences: &[f32],
 ) -> bool {
-    depth_plane(keys, width, height, plane);
-    let plane = &*plane;
-    let padded = width + 2;
     let shrink = 1.0 / (1.0 + background_ratio);
     next.par_chunks_mut(width.max(1))
         .enumerate()
-        .map_init(
-            || (Vec::new(), Vec::new()),
-            |(limits, sets): &mut (Vec<f32>, Vec<u8>), (y, row)| {
-                // Padded rows y-1, y and y+1 of the depth plane.
-                let around = |dy: isize| {
-                    let start = (y as isize + 1 + dy) as usize * padded;
-                    &plane[start..start + padded]
+        .map(|(y, row)| {
+            let mut changed = false;
+            for (x, out) in row.iter_mut().enumerate() {
+                let centre = keys[y * width + x];
+                let neighbours = neighbourhood(keys, width, height, x, y);
+                let limit = if centre == EMPTY {
+                    u32::MAX as u64
+                } else {
+                    (raster::key_depth(centre) * shrink).to_bits() as u64
                 };
-                limits.clear();
-                limits.extend(around(0)[1..=width].iter().map(|&z| z * shrink));
-                sets.clear();
-                sets.resize(width, 0);
-                for (bit, &(dx, dy)) in NEIGHBOURS.iter().enumerate() {
-                    let source = &around(dy)[(1 + dx) as usize..][..width];
-                    for ((set, &z), &limit) in sets.iter_mut().zip(source).zip(limits.iter()) {
-                        *set |= ((z < limit) as u8) << bit;
-                    }
+                let set = neighbours.iter().enumerate().fold(0u8, |set, (bit, &k)| {
+                    set | ((((k >> 32) < limit) as u8) << bit)
+                });
+                let replace = ENCLOSED[set as usize];
+                // Keys order by depth, then index; only equal depths need the confidences.
+                let mut nearest = neighbours.iter().copied().fold(EMPTY, u64::min);
+                let tied = neighbours.iter().fold(false, |tied, &k| {
+                    tied | ((k >> 32 == nearest >> 32) & (k != nearest))
+                });
+                if replace && tied {
+                    nearest = neighbours.iter().copied().fold(EMPTY, |best, k| {
+                        if raster::precedes(k, best, Some(confidences)) {
+                            k
+                        } else {
+                            best
+                        }
+                    });
                 }
-                let mut changed = false;
-                for (x, (out, &set)) in row.iter_mut().zip(sets.iter()).enumerate() {
-                    let centre = keys[y * width + x];
-                    *out = centre;
-                    if !ENCLOSED[set as usize] {
-                        continue;
-                    }
-                    let neighbours = neighbourhood(keys, width, height, x, y);
-                    // Keys order by depth, then index; only equal depths need confidences.
-                    let mut nearest = neighbours.iter().copied().min().unwrap_or(EMPTY);
-                    if neighbours
-                        .iter()
-                        .any(|&k| k >> 32 == nearest >> 32 && k != nearest)
-                    {
-                        nearest = neighbours.iter().copied().fold(EMPTY, |best, k| {
-                            if raster::precedes(k, best, Some(confidences)) {
-                                k
-                            } else {
-                                best
-                            }
-                        });
-                    }
-                    changed |= nearest != centre;
-                    *out = nearest;
-                }
-                changed
-            },
-        )
+                let value = if replace { nearest } else { centre };
+                changed |= value != centre;
+                *out = value;
+            }
+            changed
+        })
         .reduce(|| false, |a, b| a | b)
 }
 
