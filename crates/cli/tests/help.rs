@@ -15,9 +15,12 @@ fn help_lists_every_subcommand() {
     let output = tcod(&["--help"]);
     assert!(output.status.success());
     let text = String::from_utf8_lossy(&output.stdout);
-    for command in ["demo", "check", "synth", "eval", "model", "infer", "export", "bench"] {
+    for command in [
+        "demo", "check", "synth", "eval", "model", "infer", "export", "bench",
+    ] {
         assert!(
-            text.lines().any(|line| line.trim_start().starts_with(command)),
+            text.lines()
+                .any(|line| line.trim_start().starts_with(command)),
             "`tcod --help` does not list `{command}`:\n{text}"
         );
     }
@@ -28,5 +31,8 @@ fn unknown_subcommand_is_a_usage_error() {
     let output = tcod(&["no-such-command"]);
     assert_eq!(output.status.code(), Some(2));
     let text = String::from_utf8_lossy(&output.stderr);
-    assert!(text.contains("no-such-command"), "stderr should name the bad word: {text}");
+    assert!(
+        text.contains("no-such-command"),
+        "stderr should name the bad word: {text}"
+    );
 }

@@ -36,7 +36,12 @@ pub struct TemporalLossWeights {
 
 impl Default for TemporalLossWeights {
     fn default() -> Self {
-        Self { l1: 10.0, bce: 0.1, gradient: 0.05, vgg: 0.05 }
+        Self {
+            l1: 10.0,
+            bce: 0.1,
+            gradient: 0.05,
+            vgg: 0.05,
+        }
     }
 }
 
@@ -67,7 +72,11 @@ pub struct Augmentation {
 
 impl Default for Augmentation {
     fn default() -> Self {
-        Self { colour_jitter: true, shot_noise: true, depth_scale: [0.2, 2.0] }
+        Self {
+            colour_jitter: true,
+            shot_noise: true,
+            depth_scale: [0.2, 2.0],
+        }
     }
 }
 
@@ -110,9 +119,15 @@ fn default_true() -> bool {
 #[derive(Debug, thiserror::Error)]
 pub enum RecipeError {
     #[error("{path}: cannot read the recipe: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: not a valid recipe: {source}")]
-    Parse { path: PathBuf, source: toml::de::Error },
+    Parse {
+        path: PathBuf,
+        source: toml::de::Error,
+    },
     #[error("{path}: {reason}")]
     Invalid { path: PathBuf, reason: String },
 }
@@ -139,7 +154,11 @@ impl Recipe {
 
     /// The paper's recipe of Φ: lr 1e-4, the same batch and crops as Θ.
     pub fn paper_spatial() -> Self {
-        Self { network: Network::Spatial, learning_rate: 1e-4, ..Self::paper_temporal() }
+        Self {
+            network: Network::Spatial,
+            learning_rate: 1e-4,
+            ..Self::paper_temporal()
+        }
     }
 
     /// Fine-tuning of either network on the Blender renders: 320×320 crops, lr 1e-6, 14 epochs.
@@ -148,41 +167,64 @@ impl Recipe {
             Network::Temporal => Self::paper_temporal(),
             Network::Spatial => Self::paper_spatial(),
         };
-        Self { stage: Stage::FineTune, learning_rate: 1e-6, crop: [320, 320], epochs: 14, ..base }
+        Self {
+            stage: Stage::FineTune,
+            learning_rate: 1e-6,
+            crop: [320, 320],
+            epochs: 14,
+            ..base
+        }
     }
 
     /// Reads and validates a recipe from a TOML file.
     pub fn load(path: &Path) -> Result<Self, RecipeError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| RecipeError::Io { path: path.to_owned(), source })?;
-        let recipe: Recipe = toml::from_str(&text)
-            .map_err(|source| RecipeError::Parse { path: path.to_owned(), source })?;
-        recipe
-            .validate()
-            .map_err(|reason| RecipeError::Invalid { path: path.to_owned(), reason })?;
+        let text = std::fs::read_to_string(path).map_err(|source| RecipeError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        let recipe: Recipe = toml::from_str(&text).map_err(|source| RecipeError::Parse {
+            path: path.to_owned(),
+            source,
+        })?;
+        recipe.validate().map_err(|reason| RecipeError::Invalid {
+            path: path.to_owned(),
+            reason,
+        })?;
         Ok(recipe)
     }
 
     /// Checks the numbers make sense; the message says which one does not.
     pub fn validate(&self) -> Result<(), String> {
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
-            return Err(format!("learning_rate must be positive, got {}", self.learning_rate));
+            return Err(format!(
+                "learning_rate must be positive, got {}",
+                self.learning_rate
+            ));
         }
         if !(self.weight_decay.is_finite() && self.weight_decay >= 0.0) {
-            return Err(format!("weight_decay must be ≥ 0, got {}", self.weight_decay));
+            return Err(format!(
+                "weight_decay must be ≥ 0, got {}",
+                self.weight_decay
+            ));
         }
         if self.batch_size == 0 || self.epochs == 0 {
             return Err("batch_size and epochs must be at least 1".into());
         }
         if self.crop.iter().any(|&c| c < 16) {
-            return Err(format!("crop {:?} is too small for the U-Nets (needs ≥ 16 px)", self.crop));
+            return Err(format!(
+                "crop {:?} is too small for the U-Nets (needs ≥ 16 px)",
+                self.crop
+            ));
         }
         if self.max_frame_offset == 0 {
             return Err("max_frame_offset must be at least 1".into());
         }
         let [low, high] = self.augmentation.depth_scale;
         if !(low > 0.0 && low <= high && high.is_finite()) {
-            return Err(format!("augmentation.depth_scale must be 0 < low ≤ high, got {:?}", [low, high]));
+            return Err(format!(
+                "augmentation.depth_scale must be 0 < low ≤ high, got {:?}",
+                [low, high]
+            ));
         }
         Ok(())
     }
@@ -199,8 +241,14 @@ mod tests {
     #[test]
     fn shipped_recipes_are_the_papers() {
         let dir = configs_dir();
-        assert_eq!(Recipe::load(&dir.join("temporal.toml")).unwrap(), Recipe::paper_temporal());
-        assert_eq!(Recipe::load(&dir.join("spatial.toml")).unwrap(), Recipe::paper_spatial());
+        assert_eq!(
+            Recipe::load(&dir.join("temporal.toml")).unwrap(),
+            Recipe::paper_temporal()
+        );
+        assert_eq!(
+            Recipe::load(&dir.join("spatial.toml")).unwrap(),
+            Recipe::paper_spatial()
+        );
         assert_eq!(
             Recipe::load(&dir.join("temporal-finetune.toml")).unwrap(),
             Recipe::paper_fine_tune(Network::Temporal)
@@ -221,7 +269,11 @@ mod tests {
         assert!(matches!(err, RecipeError::Parse { .. }));
         assert!(err.to_string().contains("bad.toml") && err.to_string().contains("learnig_rate"));
 
-        std::fs::write(&path, base.replace("learning_rate = 5e-4", "learning_rate = -1.0")).unwrap();
+        std::fs::write(
+            &path,
+            base.replace("learning_rate = 5e-4", "learning_rate = -1.0"),
+        )
+        .unwrap();
         let err = Recipe::load(&path).unwrap_err();
         assert!(matches!(err, RecipeError::Invalid { .. }), "{err}");
         assert!(err.to_string().contains("learning_rate"));
