@@ -72,6 +72,11 @@ impl TemporalFusionNet {
         }
     }
 
+    /// The norm Θ uses unless told otherwise: layer norm, as in the paper and the release.
+    pub fn default_trained_norm() -> NormKind {
+        NormKind::Layer
+    }
+
     /// The normalisation this Θ was built with.
     pub fn norm(&self) -> NormKind {
         self.norm

@@ -55,7 +55,13 @@ fn parity_ndarray() {
     parity_from_release_files(&tcod_nets::device_by_name("ndarray").unwrap());
 }
 
-/// Small on purpose: in CI wgpu runs on Mesa's software Vulkan (lavapipe), on the CPU.
+/// Small on purpose: in CI wgpu runs on Mesa's software Vulkan (lavapipe), on the CPU:
+///
+/// ```text
+/// apt-get install -y mesa-vulkan-drivers libvulkan1
+/// export XDG_RUNTIME_DIR=/tmp/xdg; mkdir -p $XDG_RUNTIME_DIR
+/// CARGO_TARGET_DIR=target/wgpu cargo test -p tcod-nets --features wgpu --test parity parity_wgpu
+/// ```
 #[cfg(feature = "wgpu")]
 #[test]
 fn parity_wgpu() {
