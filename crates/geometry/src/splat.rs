@@ -210,27 +210,40 @@ pub fn splat(
     };
     let mut scratch = raster::Scratch::take();
     raster::rasterise(&projector, points.positions, Some(rule), None, &mut scratch);
-    let raster::Scratch {
-        slots, keys, next, ..
-    } = &mut scratch;
+    let raster::Scratch { slots, keys, .. } = &mut scratch;
     raster::reduce_blocks(&projector, slots, Some(points.confidences), keys);
     if config.hole_filling_iterations > 0 {
+        let raster::Scratch {
+            keys,
+            next,
+            depth,
+            next_depth,
+            ..
+        } = &mut scratch;
+        let shrink = 1.0 / (1.0 + config.background_ratio);
         raster::fill_empty(next, keys.len());
+        padded_depths(keys, width, height, depth);
+        pad_with_infinity(next_depth, (width + 2) * (height + 2));
         for _ in 0..config.hole_filling_iterations {
             let changed = fill_holes_once(
-                keys,
-                next,
+                Plane { keys, depth },
+                PlaneMut {
+                    keys: next,
+                    depth: next_depth,
+                },
                 width,
                 height,
-                config.background_ratio,
+                shrink,
                 points.confidences,
             );
             std::mem::swap(keys, next);
+            std::mem::swap(depth, next_depth);
             if !changed {
                 break;
             }
         }
     }
+    let keys = &scratch.keys;
     let output = gather(keys, width, height, points);
     scratch.give_back();
     output
@@ -247,40 +260,6 @@ const NEIGHBOURS: [(isize, isize); 8] = [
     (0, 1),
     (1, 1),
 ];
-
-/// The eight one-sided masks as bit sets over [`NEIGHBOURS`].
-const MASKS: [u8; 8] = [
-    0b0010_1001, // left column: 0, 3, 5
-    0b1001_0100, // right column: 2, 4, 7
-    0b0000_0111, // top row: 0, 1, 2
-    0b1110_0000, // bottom row: 5, 6, 7
-    0b0000_1011, // top-left L: 0, 1, 3
-    0b0001_0110, // top-right L: 1, 2, 4
-    0b0110_1000, // bottom-left L: 3, 5, 6
-    0b1101_0000, // bottom-right L: 4, 6, 7
-];
-
-/// For each set of neighbours (a bit set over [`NEIGHBOURS`]): does it meet every one-sided
-/// mask, i.e. is the centre enclosed on all sides?
-const ENCLOSED: [bool; 256] = enclosure_table();
-
-const fn enclosure_table() -> [bool; 256] {
-    let mut table = [false; 256];
-    let mut set = 0;
-    while set < 256 {
-        let mut enclosed = true;
-        let mut m = 0;
-        while m < MASKS.len() {
-            if set as u8 & MASKS[m] == 0 {
-                enclosed = false;
-            }
-            m += 1;
-        }
-        table[set] = enclosed;
-        set += 1;
-    }
-    table
-}
 
 /// The keys of the eight neighbours of `(x, y)`, [`EMPTY`] outside the image.
 #[inline]
@@ -309,61 +288,188 @@ fn neighbourhood(keys: &[u64], width: usize, height: usize, x: usize, y: usize) 
     })
 }
 
-/// One pass of hole filling and background removal from `keys` into `next` (both `W×H`).
-/// Returns whether any pixel changed.
+/// Rows of hole filling per task: enough work to amortise a task, enough tasks to balance.
+const HOLE_FILLING_ROWS: usize = 16;
+
+/// Resizes `plane` to `len` depths, all +∞, reusing its memory.
+fn pad_with_infinity(plane: &mut Vec<f32>, len: usize) {
+    plane.clear();
+    plane.resize(len, f32::INFINITY);
+}
+
+/// Writes into `plane` the depths of the `width × height` keys, padded by one +∞ pixel on
+/// every side (+∞ also where a pixel is empty).
+fn padded_depths(keys: &[u64], width: usize, height: usize, plane: &mut Vec<f32>) {
+    let padded_width = width + 2;
+    pad_with_infinity(plane, padded_width * (height + 2));
+    plane[padded_width..padded_width * (height + 1)]
+        .par_chunks_mut(padded_width)
+        .zip(keys.par_chunks(width.max(1)))
+        .with_min_len(HOLE_FILLING_ROWS)
+        .for_each(|(row, keys)| {
+            for (depth, &k) in row[1..=width].iter_mut().zip(keys) {
+                *depth = key_to_depth(k);
+            }
+        });
+}
+
+/// The depth of a key, +∞ for [`EMPTY`].
+#[inline]
+fn key_to_depth(k: u64) -> f32 {
+    if k == EMPTY {
+        f32::INFINITY
+    } else {
+        raster::key_depth(k)
+    }
+}
+
+/// The smaller of two depths (no NaN here), written so that it compiles to one `minps`.
+#[inline(always)]
+fn min(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+#[inline(always)]
+fn max(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The state of hole filling: `W×H` keys and their padded depths (see [`padded_depths`]).
+struct Plane<'a> {
+    keys: &'a [u64],
+    depth: &'a [f32],
+}
+
+/// The next state, laid out like [`Plane`]; the padding of `depth` must already be +∞.
+struct PlaneMut<'a> {
+    keys: &'a mut [u64],
+    depth: &'a mut [f32],
+}
+
+/// One pass of hole filling and background removal from `state` into `next`. Returns
+/// whether any pixel changed.
 ///
-/// Both tests are one comparison per neighbour on the depth bits of the keys (positive floats
-/// order like their bits): `z_n < limit`, with `limit` above every depth for an empty centre
-/// (any occupied neighbour counts; EMPTY's bits are all ones) and `limit = z · 1/(1 + ratio)`
-/// for an occupied one (only clearly nearer neighbours count). The nearest neighbour is
-/// computed for every pixel and selected, without branches: on noisy input about half the
-/// pixels change, so a branch would be mispredicted half the time.
+/// The decision is made on depths, +∞ for empty pixels and outside the image: a mask "holds
+/// a counted neighbour" when its nearest depth is below `limit`, so a pixel is replaced when
+/// the farthest of the eight masks' nearest depths is below `limit`. `limit` is `z ·
+/// shrink` for an occupied centre (only clearly nearer neighbours count) and +∞ for an empty
+/// one (`∞ · shrink = ∞`: any occupied neighbour counts). That is sixteen minima, seven
+/// maxima and a comparison per pixel on f32 lanes, which vectorise; only the replaced pixels
+/// then look for their front-most neighbour among the keys (ties by the full order).
 fn fill_holes_once(
-    keys: &[u64],
-    next: &mut [u64],
+    state: Plane<'_>,
+    next: PlaneMut<'_>,
     width: usize,
     height: usize,
-    background_ratio: f32,
+    shrink: f32,
     confidences: &[f32],
 ) -> bool {
-    let shrink = 1.0 / (1.0 + background_ratio);
-    next.par_chunks_mut(width.max(1))
+    let padded_width = width + 2;
+    let Plane { keys, depth } = state;
+    let interior = &mut next.depth[padded_width..padded_width * (height + 1)];
+    next.keys
+        .par_chunks_mut((width * HOLE_FILLING_ROWS).max(1))
+        .zip(interior.par_chunks_mut(padded_width * HOLE_FILLING_ROWS))
         .enumerate()
-        .map(|(y, row)| {
+        .map(|(block, (out_keys, out_depth))| {
             let mut changed = false;
-            for (x, out) in row.iter_mut().enumerate() {
-                let centre = keys[y * width + x];
-                let neighbours = neighbourhood(keys, width, height, x, y);
-                let limit = if centre == EMPTY {
-                    u32::MAX as u64
-                } else {
-                    (raster::key_depth(centre) * shrink).to_bits() as u64
-                };
-                let set = neighbours.iter().enumerate().fold(0u8, |set, (bit, &k)| {
-                    set | ((((k >> 32) < limit) as u8) << bit)
-                });
-                let replace = ENCLOSED[set as usize];
-                // Keys order by depth, then index; only equal depths need the confidences.
-                let mut nearest = neighbours.iter().copied().fold(EMPTY, u64::min);
-                let tied = neighbours.iter().fold(false, |tied, &k| {
-                    tied | ((k >> 32 == nearest >> 32) & (k != nearest))
-                });
-                if replace && tied {
-                    nearest = neighbours.iter().copied().fold(EMPTY, |best, k| {
-                        if raster::precedes(k, best, Some(confidences)) {
-                            k
-                        } else {
-                            best
-                        }
-                    });
+            let mut replace = vec![0u8; width.next_multiple_of(8)];
+            let rows = out_keys
+                .chunks_mut(width.max(1))
+                .zip(out_depth.chunks_mut(padded_width));
+            for (row, (out_keys, out_depth)) in rows.enumerate() {
+                let y = block * HOLE_FILLING_ROWS + row;
+                let above = &depth[y * padded_width..][..padded_width];
+                let centre = &depth[(y + 1) * padded_width..][..padded_width];
+                let below = &depth[(y + 2) * padded_width..][..padded_width];
+                decide_row(above, centre, below, shrink, &mut replace[..width]);
+                let row_keys = &keys[y * width..][..width];
+                out_keys.copy_from_slice(row_keys);
+                out_depth.copy_from_slice(centre);
+                // Eight decisions (0 or 1 each) per word: skip words with none, visit the rest
+                // bit by bit (a branch per pixel would be mispredicted on noisy input).
+                for (word_index, word) in replace.chunks_exact(8).enumerate() {
+                    let mut word = u64::from_le_bytes(word.try_into().expect("8 bytes"));
+                    while word != 0 {
+                        let x = word_index * 8 + (word.trailing_zeros() / 8) as usize;
+                        word &= word - 1;
+                        let nearest = nearest_neighbour(keys, width, height, x, y, confidences);
+                        changed |= nearest != row_keys[x];
+                        out_keys[x] = nearest;
+                        out_depth[x + 1] = raster::key_depth(nearest);
+                    }
                 }
-                let value = if replace { nearest } else { centre };
-                changed |= value != centre;
-                *out = value;
             }
             changed
         })
         .reduce(|| false, |a, b| a | b)
+}
+
+/// `replace[x]` = 1 when pixel `x` of the centre row is a hole or a background point, else 0
+/// (rows padded by one +∞ on each side; `replace` is the image width).
+#[inline]
+fn decide_row(above: &[f32], centre: &[f32], below: &[f32], shrink: f32, replace: &mut [u8]) {
+    let width = replace.len();
+    let (a, b, c) = (&above[..width], &above[1..=width], &above[2..width + 2]);
+    let (d, m, e) = (&centre[..width], &centre[1..=width], &centre[2..width + 2]);
+    let (f, g, h) = (&below[..width], &below[1..=width], &below[2..width + 2]);
+    for x in 0..width {
+        // Neighbours in reading order: a b c / d · e / f g h.
+        let (ab, bc, fg, gh) = (
+            min(a[x], b[x]),
+            min(b[x], c[x]),
+            min(f[x], g[x]),
+            min(g[x], h[x]),
+        );
+        let left = min(min(a[x], d[x]), f[x]);
+        let right = min(min(c[x], e[x]), h[x]);
+        let top = min(ab, c[x]);
+        let bottom = min(fg, h[x]);
+        let top_left = min(ab, d[x]);
+        let top_right = min(bc, e[x]);
+        let bottom_left = min(fg, d[x]);
+        let bottom_right = min(gh, e[x]);
+        let sides = max(max(left, right), max(top, bottom));
+        let corners = max(max(top_left, top_right), max(bottom_left, bottom_right));
+        replace[x] = (max(sides, corners) < m[x] * shrink) as u8;
+    }
+}
+
+/// The front-most occupied neighbour of `(x, y)` in the renderer's order (at least one must
+/// be occupied).
+#[inline]
+fn nearest_neighbour(
+    keys: &[u64],
+    width: usize,
+    height: usize,
+    x: usize,
+    y: usize,
+    confidences: &[f32],
+) -> u64 {
+    let neighbours = neighbourhood(keys, width, height, x, y);
+    // Keys order by depth, then index; only equal depths need the confidences.
+    let nearest = neighbours.iter().copied().fold(EMPTY, u64::min);
+    let tied = neighbours.iter().fold(false, |tied, &k| {
+        tied | ((k >> 32 == nearest >> 32) & (k != nearest))
+    });
+    if !tied {
+        return nearest;
+    }
+    neighbours.iter().copied().fold(EMPTY, |best, k| {
+        if raster::precedes(k, best, Some(confidences)) {
+            k
+        } else {
+            best
+        }
+    })
 }
 
 /// Turns final keys into the output images.
@@ -994,6 +1100,119 @@ mod tests {
         assert_eq!(first, after_big);
         assert_eq!(first.depth.data().iter().filter(|&&z| z > 0.0).count(), 1);
         assert!(after_empty.depth.data().iter().all(|&z| z == 0.0));
+    }
+
+    /// The eight one-sided masks as bit sets over [`NEIGHBOURS`] (the module documentation's
+    /// rule, spelled out literally for the reference below).
+    const MASKS: [u8; 8] = [
+        0b0010_1001, // left column: 0, 3, 5
+        0b1001_0100, // right column: 2, 4, 7
+        0b0000_0111, // top row: 0, 1, 2
+        0b1110_0000, // bottom row: 5, 6, 7
+        0b0000_1011, // top-left L: 0, 1, 3
+        0b0001_0110, // top-right L: 1, 2, 4
+        0b0110_1000, // bottom-left L: 3, 5, 6
+        0b1101_0000, // bottom-right L: 4, 6, 7
+    ];
+
+    /// One pass of hole filling written pixel by pixel from the documented rule, with
+    /// neighbours counted per mask: the oracle of the vectorised pass.
+    fn fill_holes_reference(
+        keys: &[u64],
+        width: usize,
+        height: usize,
+        background_ratio: f32,
+        confidences: &[f32],
+    ) -> (Vec<u64>, bool) {
+        let shrink = 1.0 / (1.0 + background_ratio);
+        let mut next = keys.to_vec();
+        for y in 0..height {
+            for x in 0..width {
+                let centre = keys[y * width + x];
+                let neighbours = neighbourhood(keys, width, height, x, y);
+                let counts = |k: u64| {
+                    k != EMPTY
+                        && (centre == EMPTY
+                            || raster::key_depth(k) < raster::key_depth(centre) * shrink)
+                };
+                let set = neighbours
+                    .iter()
+                    .enumerate()
+                    .fold(0u8, |set, (bit, &k)| set | ((counts(k) as u8) << bit));
+                if MASKS.iter().all(|&mask| set & mask != 0) {
+                    next[y * width + x] = neighbours.iter().copied().fold(EMPTY, |best, k| {
+                        if raster::precedes(k, best, Some(confidences)) {
+                            k
+                        } else {
+                            best
+                        }
+                    });
+                }
+            }
+        }
+        let changed = next != keys;
+        (next, changed)
+    }
+
+    #[test]
+    fn vectorised_hole_filling_matches_the_rule_pixel_by_pixel() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let points = 200;
+        let confidences: Vec<f32> = (0..points).map(|_| rng.gen_range(0..3) as f32).collect();
+        for (width, height) in [(1, 1), (1, 9), (9, 1), (2, 3), (13, 7), (40, 37), (64, 20)] {
+            for empty_share in [0.05, 0.3, 0.7] {
+                // Coarse depths make exact ties; some ratios sit exactly on depth ratios.
+                let mut keys: Vec<u64> = (0..width * height)
+                    .map(|_| {
+                        if rng.gen_bool(empty_share) {
+                            EMPTY
+                        } else {
+                            let z = 1.0 + rng.gen_range(0..12) as f32 * 0.25;
+                            raster::key(z, rng.gen_range(0..points as u32))
+                        }
+                    })
+                    .collect();
+                for ratio in [0.0, 0.1, 0.25, 1.0] {
+                    let shrink = 1.0 / (1.0 + ratio);
+                    let mut depth = Vec::new();
+                    padded_depths(&keys, width, height, &mut depth);
+                    let mut next = vec![0; keys.len()];
+                    let mut next_depth = Vec::new();
+                    pad_with_infinity(&mut next_depth, (width + 2) * (height + 2));
+                    let changed = fill_holes_once(
+                        Plane {
+                            keys: &keys,
+                            depth: &depth,
+                        },
+                        PlaneMut {
+                            keys: &mut next,
+                            depth: &mut next_depth,
+                        },
+                        width,
+                        height,
+                        shrink,
+                        &confidences,
+                    );
+                    let (expected, expected_changed) =
+                        fill_holes_reference(&keys, width, height, ratio, &confidences);
+                    assert_eq!(next, expected, "{width}x{height} ratio {ratio}");
+                    assert_eq!(changed, expected_changed);
+                    let mut expected_depth = Vec::new();
+                    padded_depths(&expected, width, height, &mut expected_depth);
+                    assert_eq!(
+                        next_depth.iter().map(|z| z.to_bits()).collect::<Vec<_>>(),
+                        expected_depth
+                            .iter()
+                            .map(|z| z.to_bits())
+                            .collect::<Vec<_>>()
+                    );
+                    if ratio == 0.1 {
+                        keys = next;
+                    }
+                }
+            }
+        }
     }
 
     #[test]
