@@ -31,8 +31,54 @@ fn time(name: &str, macs: f64, mut f: impl FnMut() -> Tensor<4>) {
     }
 }
 
+/// Θ's stages at 512×512, to see where the time goes besides the convolutions.
+fn temporal_stages(device: &Device) {
+    use tcod_nets::layers::{downsample2, max_pool as pool};
+    let net = tcod_nets::TemporalFusionNet::new(NormKind::Layer, device);
+    let (h, w) = (512, 512);
+    let input = |c| Tensor::<4>::random([1, c, h, w], burn::tensor::Distribution::Default, device);
+    let (d, c) = (input(2), input(6));
+    let tower = |blocks: &[tcod_nets::layers::ResBlock], x: Tensor<4>| {
+        upsample2(
+            blocks.iter().fold(downsample2(x), |x, b| b.forward(x)),
+            true,
+        )
+    };
+    time("Θ depth tower", 0.0, || tower(&net.dfeats, d.clone()));
+    time("Θ colour tower", 0.0, || tower(&net.cfeats, c.clone()));
+    let x = input(52);
+    time(
+        "Θ pre (52→24→24 @512)",
+        (52 * 24 * 9 + 24 * 24 * 9) as f64 * (h * w) as f64,
+        || net.pre.forward(x.clone()),
+    );
+    let f = input(24);
+    let unet_macs = tcod_nets::complexity::layers(tcod_nets::NetKind::Temporal)
+        .convs
+        .iter()
+        .filter(|c| c.name.starts_with("unet"))
+        .map(|c| c.macs(h, w))
+        .sum::<u64>() as f64;
+    time("Θ U-Net (@256 and below)", unet_macs, || {
+        net.unet.forward(pool(f.clone()))
+    });
+    let y = input(72);
+    time(
+        "Θ post (72→24→1 @512)",
+        (72 * 24 * 9 + 24 * 9) as f64 * (h * w) as f64,
+        || {
+            let y = relu(
+                net.post_norm
+                    .forward(reflect_conv(&net.post_conv1, y.clone())),
+            );
+            reflect_conv(&net.post_conv2, y)
+        },
+    );
+}
+
 fn main() {
     let device = Device::flex();
+    temporal_stages(&device);
     let (c, h, w) = (48usize, 256usize, 256usize);
     let x = Tensor::<4>::random([1, c, h, w], burn::tensor::Distribution::Default, &device);
     let conv = rconv(c, c, &device);
