@@ -227,9 +227,9 @@ impl Scratch {
     }
 }
 
-/// Resizes `buffer` to `len` entries, all [`EMPTY`], reusing its memory.
-pub(crate) fn fill_empty(buffer: &mut Vec<u64>, len: usize) {
-    buffer.clear();
+/// Resizes `buffer` to `len` entries for a caller that overwrites all of them: reused
+/// entries keep stale values (only new ones are written, as [`EMPTY`]).
+pub(crate) fn resize_uninitialised(buffer: &mut Vec<u64>, len: usize) {
     buffer.resize(len, EMPTY);
 }
 
@@ -333,12 +333,14 @@ pub(crate) fn rasterise(
         }
     }
     let tie_break = confidence.map(|rule| rule.confidences);
-    fill_empty(slots, projector.fine_width * projector.fine_height);
+    // Every band empties its own slots: in parallel, and just before it uses them.
+    resize_uninitialised(slots, projector.fine_width * projector.fine_height);
     let bins = &*bins;
     slots
         .par_chunks_mut(bands.slots_per_band)
         .enumerate()
         .for_each(|(band, band_slots)| {
+            band_slots.fill(EMPTY);
             for group in bins {
                 for &[slot, depth_bits, index] in &group.bands[band] {
                     let candidate = key(f32::from_bits(depth_bits), index);
@@ -410,7 +412,7 @@ pub(crate) fn reduce_blocks(
         return;
     }
     let (width, height) = (projector.fine_width / s, projector.fine_height / s);
-    fill_empty(out, width * height);
+    resize_uninitialised(out, width * height);
     let fine = &*fine;
     out.par_chunks_mut(width.max(1))
         .enumerate()

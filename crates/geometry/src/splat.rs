@@ -221,9 +221,10 @@ pub fn splat(
             ..
         } = &mut scratch;
         let shrink = 1.0 / (1.0 + config.background_ratio);
-        raster::fill_empty(next, keys.len());
+        // Every pass overwrites all of `next` and the interior rows of `next_depth`.
+        raster::resize_uninitialised(next, keys.len());
         padded_depths(keys, width, height, depth);
-        pad_with_infinity(next_depth, (width + 2) * (height + 2));
+        resize_with_infinite_border(next_depth, width, height);
         for _ in 0..config.hole_filling_iterations {
             let changed = fill_holes_once(
                 Plane { keys, depth },
@@ -291,22 +292,27 @@ fn neighbourhood(keys: &[u64], width: usize, height: usize, x: usize, y: usize) 
 /// Rows of hole filling per task: enough work to amortise a task, enough tasks to balance.
 const HOLE_FILLING_ROWS: usize = 16;
 
-/// Resizes `plane` to `len` depths, all +∞, reusing its memory.
-fn pad_with_infinity(plane: &mut Vec<f32>, len: usize) {
-    plane.clear();
-    plane.resize(len, f32::INFINITY);
+/// Resizes `plane` to `(width + 2) × (height + 2)` depths with +∞ in the top and bottom
+/// rows; the other rows keep stale values (every pass overwrites them whole, padding included).
+fn resize_with_infinite_border(plane: &mut Vec<f32>, width: usize, height: usize) {
+    let padded_width = width + 2;
+    plane.resize(padded_width * (height + 2), f32::INFINITY);
+    plane[..padded_width].fill(f32::INFINITY);
+    plane[padded_width * (height + 1)..].fill(f32::INFINITY);
 }
 
 /// Writes into `plane` the depths of the `width × height` keys, padded by one +∞ pixel on
 /// every side (+∞ also where a pixel is empty).
 fn padded_depths(keys: &[u64], width: usize, height: usize, plane: &mut Vec<f32>) {
     let padded_width = width + 2;
-    pad_with_infinity(plane, padded_width * (height + 2));
+    resize_with_infinite_border(plane, width, height);
     plane[padded_width..padded_width * (height + 1)]
         .par_chunks_mut(padded_width)
         .zip(keys.par_chunks(width.max(1)))
         .with_min_len(HOLE_FILLING_ROWS)
         .for_each(|(row, keys)| {
+            row[0] = f32::INFINITY;
+            row[padded_width - 1] = f32::INFINITY;
             for (depth, &k) in row[1..=width].iter_mut().zip(keys) {
                 *depth = key_to_depth(k);
             }
@@ -472,30 +478,53 @@ fn nearest_neighbour(
     })
 }
 
-/// Turns final keys into the output images.
+/// Turns final keys into the output images. Each buffer is collected in parallel straight
+/// from the keys: zeroing it first would be a serial pass over memory we overwrite anyway.
 fn gather(keys: &[u64], width: usize, height: usize, points: &SplatPoints) -> SplatOutput {
-    let mut depth = Image::new(width, height, 1);
-    let mut colour = Image::new(width, height, 3);
-    let mut confidence = Image::new(width, height, 1);
-    depth
-        .data_mut()
-        .par_iter_mut()
-        .zip(colour.data_mut().par_chunks_mut(3))
-        .zip(confidence.data_mut().par_iter_mut())
-        .zip(keys.par_iter())
-        .with_min_len(4096)
-        .for_each(|(((z, rgb), w), &k)| {
-            if k != EMPTY {
-                let index = raster::key_index(k) as usize;
-                *z = raster::key_depth(k);
-                rgb.copy_from_slice(&points.colours[index]);
-                *w = points.confidences[index];
-            }
-        });
+    const MIN_LEN: usize = 4096;
+    let mut depth = Vec::new();
+    let mut colour: Vec<[f32; 3]> = Vec::new();
+    let mut confidence = Vec::new();
+    let sample = |k: u64| {
+        if k == EMPTY {
+            (0.0, [0.0; 3], 0.0)
+        } else {
+            let index = raster::key_index(k) as usize;
+            let depth = raster::key_depth(k);
+            (depth, points.colours[index], points.confidences[index])
+        }
+    };
+    rayon::join(
+        || {
+            keys.par_iter()
+                .with_min_len(MIN_LEN)
+                .map(|&k| sample(k).1)
+                .collect_into_vec(&mut colour)
+        },
+        || {
+            rayon::join(
+                || {
+                    keys.par_iter()
+                        .with_min_len(MIN_LEN)
+                        .map(|&k| sample(k).0)
+                        .collect_into_vec(&mut depth)
+                },
+                || {
+                    keys.par_iter()
+                        .with_min_len(MIN_LEN)
+                        .map(|&k| sample(k).2)
+                        .collect_into_vec(&mut confidence)
+                },
+            )
+        },
+    );
+    let image = |channels, data| {
+        Image::from_vec(width, height, channels, data).expect("one sample per key and channel")
+    };
     SplatOutput {
-        depth,
-        colour,
-        confidence,
+        depth: image(1, depth),
+        colour: image(3, colour.into_flattened()),
+        confidence: image(1, confidence),
     }
 }
 
@@ -1177,9 +1206,10 @@ mod tests {
                     let shrink = 1.0 / (1.0 + ratio);
                     let mut depth = Vec::new();
                     padded_depths(&keys, width, height, &mut depth);
-                    let mut next = vec![0; keys.len()];
-                    let mut next_depth = Vec::new();
-                    pad_with_infinity(&mut next_depth, (width + 2) * (height + 2));
+                    let mut next = vec![7; keys.len()];
+                    // Stale values where a pass must overwrite them.
+                    let mut next_depth = vec![-1.0; (width + 2) * (height + 2)];
+                    resize_with_infinite_border(&mut next_depth, width, height);
                     let changed = fill_holes_once(
                         Plane {
                             keys: &keys,
