@@ -39,7 +39,7 @@ const MIN_POINTS_PER_GROUP: usize = 16_384;
 const BAND_SLOTS: usize = 1 << 14;
 
 /// The key of point `index` at camera depth `z` (positive and finite).
-#[inline]
+#[cfg(test)]
 pub(crate) fn key(z: f32, index: u32) -> u64 {
     ((z.to_bits() as u64) << 32) | index as u64
 }
@@ -174,11 +174,13 @@ pub(crate) struct ConfidenceRule<'a> {
     pub minimum: f32,
 }
 
-/// The first pass's output of one group: per band, `[band-local slot, depth bits, point
-/// index]` of each point (one 12-byte entry, so one write stream per band).
+/// The first pass's output of one group: per band, one 8-byte entry per point, `depth bits
+/// << 32 | band-local slot << local_bits | group-local point index` (see [`Bands`]). Less
+/// than the 12 bytes of three separate words: the bins are written once and read once, so
+/// this pass is bound by their memory traffic.
 #[derive(Default)]
 struct GroupBins {
-    bands: Vec<Vec<[u32; 3]>>,
+    bands: Vec<Vec<u64>>,
 }
 
 impl GroupBins {
@@ -233,12 +235,14 @@ pub(crate) fn resize_uninitialised(buffer: &mut Vec<u64>, len: usize) {
     buffer.resize(len, EMPTY);
 }
 
-/// How the fine grid is cut into bands: `2^shift` rows each.
+/// How the fine grid is cut into bands: `2^shift` rows each. A bin entry's low 32 bits hold
+/// the band-local slot above `local_bits` bits of group-local point index.
 #[derive(Clone, Copy)]
 struct Bands {
     shift: u32,
     count: usize,
     slots_per_band: usize,
+    local_bits: u32,
 }
 
 impl Bands {
@@ -247,11 +251,23 @@ impl Bands {
         // Largest power of two not above `rows`, so that a row's band is a shift away.
         let shift = usize::BITS - 1 - rows.leading_zeros();
         let rows = 1usize << shift;
+        let slots_per_band = rows * fine_width;
+        let slot_bits = usize::BITS - (slots_per_band.max(2) - 1).leading_zeros();
+        assert!(
+            slot_bits <= 24,
+            "fine grid rows of {fine_width} pixels are wider than the renderer supports (2^24)"
+        );
         Self {
             shift,
             count: fine_height.div_ceil(rows).max(1),
-            slots_per_band: rows * fine_width,
+            slots_per_band,
+            local_bits: 32 - slot_bits,
         }
+    }
+
+    /// The most points a group may hold, so that its local indices fit in `local_bits`.
+    fn max_group_len(&self) -> usize {
+        1 << self.local_bits
     }
 }
 
@@ -277,6 +293,7 @@ pub(crate) fn rasterise(
     let groups = (4 * rayon::current_num_threads())
         .min(MAX_GROUPS)
         .min(count.div_ceil(MIN_POINTS_PER_GROUP))
+        .max(count.div_ceil(bands.max_group_len()))
         .max(1);
     let group_len = count.div_ceil(groups).max(1);
     let Scratch { bins, slots, .. } = scratch;
@@ -336,15 +353,19 @@ pub(crate) fn rasterise(
     // Every band empties its own slots: in parallel, and just before it uses them.
     resize_uninitialised(slots, projector.fine_width * projector.fine_height);
     let bins = &*bins;
+    let local_mask = (1u64 << bands.local_bits) - 1;
     slots
         .par_chunks_mut(bands.slots_per_band)
         .enumerate()
         .for_each(|(band, band_slots)| {
             band_slots.fill(EMPTY);
-            for group in bins {
-                for &[slot, depth_bits, index] in &group.bands[band] {
-                    let candidate = key(f32::from_bits(depth_bits), index);
-                    let current = band_slots[slot as usize];
+            for (group_index, group) in bins.iter().enumerate() {
+                let first = (group_index * group_len) as u64;
+                for &entry in &group.bands[band] {
+                    // The key: depth bits kept, slot and local index replaced by the index.
+                    let candidate = (entry & !(u32::MAX as u64)) | (first + (entry & local_mask));
+                    let slot = (entry as u32 >> bands.local_bits) as usize;
+                    let current = band_slots[slot];
                     // A select, not a branch: the depth comparison is unpredictable.
                     let (depth_new, depth_old) = (candidate >> 32, current >> 32);
                     let nearer = if depth_new == depth_old {
@@ -352,7 +373,7 @@ pub(crate) fn rasterise(
                     } else {
                         depth_new < depth_old
                     };
-                    band_slots[slot as usize] = if nearer { candidate } else { current };
+                    band_slots[slot] = if nearer { candidate } else { current };
                 }
             }
         });
@@ -394,8 +415,9 @@ fn bin_points(
         let pixel = y * projector.fine_width + x;
         record(local, Some((projected, pixel as u32)));
         let band = y >> bands.shift;
-        let slot = (pixel - band * bands.slots_per_band) as u32;
-        bins.bands[band].push([slot, projected[2].to_bits(), index as u32]);
+        let slot = (pixel - band * bands.slots_per_band) as u64;
+        let entry = (projected[2].to_bits() as u64) << 32 | slot << bands.local_bits | local as u64;
+        bins.bands[band].push(entry);
     }
 }
 
