@@ -10,14 +10,15 @@
 //!
 //! Parallelism and memory, in two passes:
 //! 1. The points are split into a few contiguous groups, one task each. A task projects its
-//!    points and appends `(pixel, key)` to one bin per horizontal band of the fine grid.
+//!    points and appends an 8-byte `(depth, slot, point)` entry to one bin per horizontal
+//!    band of the fine grid.
 //! 2. One task per band applies the bins of every group to that band's slots, which fit in
 //!    the core's cache (random accesses into the whole Z-buffer would miss it on every point).
 //!
 //! The minimum of a total order depends neither on grouping nor on order, so the output is
 //! identical for any thread count; no atomics are needed.
 //!
-//! Scratch memory (bins and key buffers, ~20 MB for a million points) is kept in a small pool
+//! Scratch memory (bins and key buffers, ~16 MB for a million points) is kept in a small pool
 //! between calls: on this project's machines a fresh page costs ~2 µs to fault in, so
 //! allocating it anew each frame would cost more than the rendering itself.
 

@@ -31,10 +31,11 @@
 //!    Each iteration decides every pixel from the state at its start (so it is deterministic
 //!    and parallel); iterations stop early when one changes nothing.
 //!
-//! Cost (`tcod bench splat`, 1,000,000 uniformly random points into 512×512, s = 1): about 26 ms
-//! of CPU per call on one core of the project's 2-core machine, about half of it in the
-//! Z-buffer (see `raster.rs`), a quarter in hole filling (random depths make half the pixels
-//! background points) and the rest gathering colours of random points. Scratch memory is
+//! Cost (`tcod bench splat`, 1,000,000 uniformly random points into 512×512, s = 1), wall
+//! time of one thread on the project's 2-core machine: about 15 ms projecting, binning and
+//! Z-buffering (see `raster.rs`; ~9 ms of it binning), 4 ms of hole filling (random depths
+//! make about half the pixels background points) and 4 ms gathering colours and confidences
+//! of random points (cache and TLB misses). Two threads take about 12 ms. Scratch memory is
 //! pooled between calls.
 
 use crate::association::NO_POINT;
