@@ -389,6 +389,7 @@ fn fill_holes_once(
         .map(|(block, (out_keys, out_depth))| {
             let mut changed = false;
             let mut replace = vec![0u8; width.next_multiple_of(8)];
+            let mut choice = vec![0u8; width];
             let rows = out_keys
                 .chunks_mut(width.max(1))
                 .zip(out_depth.chunks_mut(padded_width));
@@ -397,7 +398,12 @@ fn fill_holes_once(
                 let above = &depth[y * padded_width..][..padded_width];
                 let centre = &depth[(y + 1) * padded_width..][..padded_width];
                 let below = &depth[(y + 2) * padded_width..][..padded_width];
-                decide_row(above, centre, below, shrink, &mut replace[..width]);
+                decide_row(
+                    [above, centre, below],
+                    shrink,
+                    &mut replace[..width],
+                    &mut choice,
+                );
                 let row_keys = &keys[y * width..][..width];
                 out_keys.copy_from_slice(row_keys);
                 out_depth.copy_from_slice(centre);
@@ -408,7 +414,14 @@ fn fill_holes_once(
                     while word != 0 {
                         let x = word_index * 8 + (word.trailing_zeros() / 8) as usize;
                         word &= word - 1;
-                        let nearest = nearest_neighbour(keys, width, height, x, y, confidences);
+                        let nearest = match NEIGHBOURS.get(choice[x] as usize) {
+                            // The only neighbour at the nearest depth, so the front-most one.
+                            Some(&(dx, dy)) => {
+                                let (nx, ny) = (x as isize + dx, y as isize + dy);
+                                keys[ny as usize * width + nx as usize]
+                            }
+                            None => nearest_neighbour(keys, width, height, x, y, confidences),
+                        };
                         changed |= nearest != row_keys[x];
                         out_keys[x] = nearest;
                         out_depth[x + 1] = raster::key_depth(nearest);
@@ -420,14 +433,18 @@ fn fill_holes_once(
         .reduce(|| false, |a, b| a | b)
 }
 
-/// `replace[x]` = 1 when pixel `x` of the centre row is a hole or a background point, else 0
-/// (rows padded by one +∞ on each side; `replace` is the image width).
+/// `replace[x]` = 1 when pixel `x` of the centre row is a hole or a background point, else 0;
+/// `choice[x]` = the number (in [`NEIGHBOURS`]) of the one neighbour at the nearest depth, or
+/// 8 when several neighbours share it (or all are empty), which leaves the choice to the keys.
+/// The rows are padded by one +∞ on each side; `replace` and `choice` are the image width.
 #[inline]
-fn decide_row(above: &[f32], centre: &[f32], below: &[f32], shrink: f32, replace: &mut [u8]) {
+fn decide_row(rows: [&[f32]; 3], shrink: f32, replace: &mut [u8], choice: &mut [u8]) {
     let width = replace.len();
+    let [above, centre, below] = rows;
     let (a, b, c) = (&above[..width], &above[1..=width], &above[2..width + 2]);
     let (d, m, e) = (&centre[..width], &centre[1..=width], &centre[2..width + 2]);
     let (f, g, h) = (&below[..width], &below[1..=width], &below[2..width + 2]);
+    let choice = &mut choice[..width];
     for x in 0..width {
         // Neighbours in reading order: a b c / d · e / f g h.
         let (ab, bc, fg, gh) = (
@@ -447,6 +464,17 @@ fn decide_row(above: &[f32], centre: &[f32], below: &[f32], shrink: f32, replace
         let sides = max(max(left, right), max(top, bottom));
         let corners = max(max(top_left, top_right), max(bottom_left, bottom_right));
         replace[x] = (max(sides, corners) < m[x] * shrink) as u8;
+        let nearest = min(min(top, bottom), min(d[x], e[x]));
+        let neighbours = [a[x], b[x], c[x], d[x], e[x], f[x], g[x], h[x]];
+        let mut at_nearest = 0u8;
+        let mut first = 8u8;
+        for (i, &z) in neighbours.iter().enumerate().rev() {
+            let here = z == nearest;
+            at_nearest += here as u8;
+            first = if here { i as u8 } else { first };
+        }
+        // An empty neighbourhood has eight neighbours "at" +∞.
+        choice[x] = if at_nearest == 1 { first } else { 8 };
     }
 }
 
