@@ -507,53 +507,31 @@ fn nearest_neighbour(
     })
 }
 
-/// Turns final keys into the output images. Each buffer is collected in parallel straight
-/// from the keys: zeroing it first would be a serial pass over memory we overwrite anyway.
+/// Turns final keys into the output images, in one parallel pass (the zeroed buffers come
+/// from `calloc`, so untouched zero pages cost nothing until this pass writes them).
 fn gather(keys: &[u64], width: usize, height: usize, points: &SplatPoints) -> SplatOutput {
-    const MIN_LEN: usize = 4096;
-    let mut depth = Vec::new();
-    let mut colour: Vec<[f32; 3]> = Vec::new();
-    let mut confidence = Vec::new();
-    let sample = |k: u64| {
-        if k == EMPTY {
-            (0.0, [0.0; 3], 0.0)
-        } else {
-            let index = raster::key_index(k) as usize;
-            let depth = raster::key_depth(k);
-            (depth, points.colours[index], points.confidences[index])
-        }
-    };
-    rayon::join(
-        || {
-            keys.par_iter()
-                .with_min_len(MIN_LEN)
-                .map(|&k| sample(k).1)
-                .collect_into_vec(&mut colour)
-        },
-        || {
-            rayon::join(
-                || {
-                    keys.par_iter()
-                        .with_min_len(MIN_LEN)
-                        .map(|&k| sample(k).0)
-                        .collect_into_vec(&mut depth)
-                },
-                || {
-                    keys.par_iter()
-                        .with_min_len(MIN_LEN)
-                        .map(|&k| sample(k).2)
-                        .collect_into_vec(&mut confidence)
-                },
-            )
-        },
-    );
-    let image = |channels, data| {
-        Image::from_vec(width, height, channels, data).expect("one sample per key and channel")
-    };
+    let mut depth = Image::new(width, height, 1);
+    let mut colour = Image::new(width, height, 3);
+    let mut confidence = Image::new(width, height, 1);
+    depth
+        .data_mut()
+        .par_iter_mut()
+        .zip(colour.data_mut().par_chunks_mut(3))
+        .zip(confidence.data_mut().par_iter_mut())
+        .zip(keys.par_iter())
+        .with_min_len(4096)
+        .for_each(|(((z, rgb), w), &k)| {
+            if k != EMPTY {
+                let index = raster::key_index(k) as usize;
+                *z = raster::key_depth(k);
+                rgb.copy_from_slice(&points.colours[index]);
+                *w = points.confidences[index];
+            }
+        });
     SplatOutput {
-        depth: image(1, depth),
-        colour: image(3, colour.into_flattened()),
-        confidence: image(1, confidence),
+        depth,
+        colour,
+        confidence,
     }
 }
 
