@@ -196,8 +196,14 @@ impl FusionConfig {
         if !(self.z_near.is_finite() && self.z_near > 0.0) {
             return Err(invalid("z_near", self.z_near, "must be finite and > 0"));
         }
-        if self.z_far.is_nan() || self.z_far <= self.z_near {
-            return Err(invalid("z_far", self.z_far, "must be greater than z_near"));
+        // Finite too: the splat renderer rejects an infinite far plane, and a config must
+        // fail here with its field name rather than deep inside a frame.
+        if !(self.z_far.is_finite() && self.z_far > self.z_near) {
+            return Err(invalid(
+                "z_far",
+                self.z_far,
+                "must be finite and greater than z_near",
+            ));
         }
         if let Some(r) = self.background_ratio {
             if !(r.is_finite() && r > 0.0) {
@@ -309,6 +315,15 @@ mod tests {
             c.validate(),
             Err(ConfigError::Invalid { field: "z_far", .. })
         ));
+        // An infinite far plane parses from TOML (`z_far = inf`) but the splat rejects it.
+        let c = FusionConfig::from_toml_str("z_far = inf\n").unwrap();
+        assert!(matches!(
+            c.validate(),
+            Err(ConfigError::Invalid { field: "z_far", .. })
+        ));
+        assert!(crate::prior::prior_splat_config(&FusionConfig::default())
+            .validate()
+            .is_ok());
         let c = FusionConfig {
             match_supersampling: 0,
             ..FusionConfig::default()
