@@ -10,10 +10,11 @@
 //!
 //! Parallelism and memory, in two passes:
 //! 1. The points are split into a few contiguous groups, one task each. A task projects its
-//!    points and appends an 8-byte `(depth, slot, point)` entry to one bin per horizontal
-//!    band of the fine grid.
+//!    points, a chunk at a time in vectorised loops ([`chunk`]), and appends an 8-byte
+//!    `(depth, slot, point)` entry to one bin per horizontal band of the fine grid.
 //! 2. One task per band applies the bins of every group to that band's slots, which fit in
 //!    the core's cache (random accesses into the whole Z-buffer would miss it on every point).
+//!    Each update is a conditional move ([`front_most`]), not a branch.
 //!
 //! The minimum of a total order depends neither on grouping nor on order, so the output is
 //! identical for any thread count; no atomics are needed.
@@ -25,6 +26,9 @@
 use crate::camera::{Intrinsics, Pose};
 use rayon::prelude::*;
 use std::sync::Mutex;
+
+mod chunk;
+use chunk::{project_chunk, ChunkProjection, ChunkRule, BIN_CHUNK};
 
 /// The key of a slot no point has reached. Its depth bits (all ones) exceed those of every
 /// finite depth and its index bits are [`crate::association::NO_POINT`].
@@ -82,6 +86,24 @@ pub(crate) fn precedes(a: u64, b: u64, confidences: Option<&[f32]>) -> bool {
     key_index(a) < key_index(b)
 }
 
+/// The front-most of two keys under [`precedes`], without a data-dependent branch: whether
+/// a new sample is nearer is a coin toss on noisy input, and a mispredicted branch costs more
+/// than the rest of a Z-buffer update. Keys order by depth bits, then index, so their integer
+/// minimum is the answer except at equal depths, where confidences decide first (rare, and
+/// so a well-predicted branch).
+#[inline(always)]
+pub(crate) fn front_most(a: u64, b: u64, confidences: Option<&[f32]>) -> u64 {
+    let smaller = std::hint::select_unpredictable(a < b, a, b);
+    if (a ^ b) >> 32 != 0 {
+        return smaller;
+    }
+    if precedes(a, b, confidences) {
+        a
+    } else {
+        b
+    }
+}
+
 /// World points → continuous pixel coordinates of the fine grid and camera z.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Projector {
@@ -129,8 +151,9 @@ impl Projector {
     }
 
     /// `(u, v, z)` on the fine grid, or `None` when z is outside `[z_near, z_far]` (which
-    /// includes everything behind the camera and every non-finite point).
-    #[inline]
+    /// includes everything behind the camera and every non-finite point). The point-by-point
+    /// statement of what the vectorised chunk projection computes, kept for the tests.
+    #[cfg(test)]
     pub fn project(&self, p: &[f32; 3]) -> Option<[f32; 3]> {
         let [r0, r1, r2] = &self.rows;
         let z = r2[0] * p[0] + r2[1] * p[1] + r2[2] * p[2] + r2[3];
@@ -144,17 +167,15 @@ impl Projector {
     }
 
     /// Column and row of the fine pixel whose centre is nearest to `(u, v)`, or `None` off
-    /// the grid.
-    #[inline]
+    /// the grid (the tests' reference, like [`Self::project`]).
+    #[cfg(test)]
     pub fn fine_cell(&self, u: f32, v: f32) -> Option<(usize, usize)> {
         let (x, y) = (u + 0.5, v + 0.5);
         // Written so that NaN fails every comparison.
         if !(x >= 0.0 && y >= 0.0 && x < self.fine_width as f32 && y < self.fine_height as f32) {
             return None;
         }
-        // Through i32: a signed conversion is one instruction, an unsigned 64-bit one is
-        // several (the range check above keeps both exact).
-        Some((x as i32 as usize, y as i32 as usize))
+        Some((x as usize, y as usize))
     }
 }
 
@@ -187,7 +208,8 @@ struct GroupBins {
 impl GroupBins {
     /// Empties the bins for `bands` bands, keeping their memory.
     fn reset(&mut self, bands: usize) {
-        self.bands.resize_with(bands, Vec::new);
+        // One more: the discard bin of culled points (see `bin_points`).
+        self.bands.resize_with(bands + 1, Vec::new);
         self.bands.iter_mut().for_each(Vec::clear);
     }
 }
@@ -354,7 +376,6 @@ pub(crate) fn rasterise(
     // Every band empties its own slots: in parallel, and just before it uses them.
     resize_uninitialised(slots, projector.fine_width * projector.fine_height);
     let bins = &*bins;
-    let local_mask = (1u64 << bands.local_bits) - 1;
     slots
         .par_chunks_mut(bands.slots_per_band)
         .enumerate()
@@ -362,27 +383,42 @@ pub(crate) fn rasterise(
             band_slots.fill(EMPTY);
             for (group_index, group) in bins.iter().enumerate() {
                 let first = (group_index * group_len) as u64;
-                for &entry in &group.bands[band] {
-                    // The key: depth bits kept, slot and local index replaced by the index.
-                    let candidate = (entry & !(u32::MAX as u64)) | (first + (entry & local_mask));
-                    let slot = (entry as u32 >> bands.local_bits) as usize;
-                    let current = band_slots[slot];
-                    // A select, not a branch: the depth comparison is unpredictable.
-                    let (depth_new, depth_old) = (candidate >> 32, current >> 32);
-                    let nearer = if depth_new == depth_old {
-                        precedes(candidate, current, tie_break)
-                    } else {
-                        depth_new < depth_old
-                    };
-                    band_slots[slot] = if nearer { candidate } else { current };
-                }
+                apply_bin(
+                    band_slots,
+                    &group.bands[band],
+                    first,
+                    bands.local_bits,
+                    tie_break,
+                );
             }
         });
+}
+
+/// Offers the entries of one bin to the slots of its band (second pass); `first` is the
+/// index of the group's first point.
+#[inline]
+fn apply_bin(
+    band_slots: &mut [u64],
+    entries: &[u64],
+    first: u64,
+    local_bits: u32,
+    tie_break: Option<&[f32]>,
+) {
+    let local_mask = (1u64 << local_bits) - 1;
+    for &entry in entries {
+        // The key: depth bits kept, slot and local index replaced by the index.
+        let candidate = (entry & !(u32::MAX as u64)) | (first + (entry & local_mask));
+        let slot = (entry as u32 >> local_bits) as usize;
+        band_slots[slot] = front_most(candidate, band_slots[slot], tie_break);
+    }
 }
 
 /// The one per-point loop (first pass). `record(local_index, hit)` sees every point: `hit`
 /// is the fine `(u, v, z)` (or `None` when culled by z) with the fine pixel index (`NO_POINT`
 /// off the grid or culled by confidence).
+///
+/// Each chunk is projected without branches (see [`project_chunk`]); its entries are then
+/// appended to their bins, culled points to a discard bin that is emptied after each chunk.
 #[inline]
 fn bin_points(
     projector: &Projector,
@@ -393,32 +429,41 @@ fn bin_points(
     confidence: Option<ConfidenceRule<'_>>,
     mut record: impl FnMut(usize, Option<([f32; 3], u32)>),
 ) {
-    for (local, point) in points.iter().enumerate() {
-        let index = first + local;
-        let Some(projected) = projector.project(point) else {
-            record(local, None);
-            continue;
+    let discard = bands.count;
+    let (z_near, z_far) = (projector.z_near, projector.z_far);
+    let mut chunk_projection = ChunkProjection::new();
+    let out = &mut *chunk_projection;
+    let band_bins = &mut bins.bands[..];
+    for (chunk_index, chunk) in points.chunks(BIN_CHUNK).enumerate() {
+        let chunk_first = chunk_index * BIN_CHUNK;
+        let rule = ChunkRule {
+            projector,
+            bands,
+            confidence: confidence.map(|rule| {
+                (
+                    &rule.confidences[first + chunk_first..][..chunk.len()],
+                    rule.minimum,
+                )
+            }),
         };
-        let kept = match confidence {
-            // Written so that a NaN confidence is culled.
-            Some(rule) => rule.confidences[index] >= rule.minimum,
-            None => true,
-        };
-        let cell = if kept {
-            projector.fine_cell(projected[0], projected[1])
-        } else {
-            None
-        };
-        let Some((x, y)) = cell else {
-            record(local, Some((projected, crate::association::NO_POINT)));
-            continue;
-        };
-        let pixel = y * projector.fine_width + x;
-        record(local, Some((projected, pixel as u32)));
-        let band = y >> bands.shift;
-        let slot = (pixel - band * bands.slots_per_band) as u64;
-        let entry = (projected[2].to_bits() as u64) << 32 | slot << bands.local_bits | local as u64;
-        bins.bands[band].push(entry);
+        project_chunk(rule, chunk, chunk_first as u32, out);
+        for j in 0..chunk.len() {
+            let z = out.z[j];
+            let hit = (z >= z_near && z <= z_far).then(|| {
+                let pixel = if out.target[j] as usize == discard {
+                    crate::association::NO_POINT
+                } else {
+                    out.pixel[j]
+                };
+                ([out.u[j], out.v[j], z], pixel)
+            });
+            record(chunk_first + j, hit);
+        }
+        let entries = out.z.iter().zip(&out.slot_and_local).zip(&out.target);
+        for ((&z, &low), &target) in entries.take(chunk.len()) {
+            band_bins[target as usize].push((z.to_bits() as u64) << 32 | low as u64);
+        }
+        band_bins[discard].clear();
     }
 }
 
@@ -445,9 +490,7 @@ pub(crate) fn reduce_blocks(
                 for fy in y * s..(y + 1) * s {
                     let base = fy * projector.fine_width + x * s;
                     for &k in &fine[base..base + s] {
-                        if precedes(k, best, confidences) {
-                            best = k;
-                        }
+                        best = front_most(k, best, confidences);
                     }
                 }
                 *out = best;
@@ -469,6 +512,146 @@ mod tests {
         assert!(precedes(key(1.0e30, 7), EMPTY, Some(&confidences[..])));
         assert_eq!(key_depth(key(3.25, 9)), 3.25);
         assert_eq!(key_index(EMPTY), crate::association::NO_POINT);
+    }
+
+    /// Random points with everything the first pass must cull or tie: coarse depths (many
+    /// equal), a few confidence values (ties there too, and NaN), points behind the camera,
+    /// beyond z-far, off the grid and with NaN coordinates.
+    fn awkward_points(count: usize, seed: u64) -> (Vec<[f32; 3]>, Vec<f32>) {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut positions = Vec::with_capacity(count);
+        let mut confidences = Vec::with_capacity(count);
+        for _ in 0..count {
+            let z = match rng.gen_range(0..20) {
+                0 => -1.0,
+                1 => 150.0,
+                _ => 1.0 + rng.gen_range(0..12) as f32 * 0.25,
+            };
+            let (x, y) = (rng.gen_range(-0.9..0.9f32), rng.gen_range(-0.4..0.4f32));
+            let mut p = [x * z, y * z, z];
+            if rng.gen_range(0..100) == 0 {
+                p[rng.gen_range(0..3)] = f32::NAN;
+            }
+            positions.push(p);
+            confidences.push(match rng.gen_range(0..10) {
+                0 => f32::NAN,
+                1 => 0.5,
+                k => (k % 3) as f32 + 1.0,
+            });
+        }
+        (positions, confidences)
+    }
+
+    /// The first pass stated point by point: every point offered to its fine pixel in turn,
+    /// the pixel keeping the front-most under [`precedes`].
+    fn reference_z_buffer(
+        projector: &Projector,
+        positions: &[[f32; 3]],
+        confidence: Option<ConfidenceRule<'_>>,
+    ) -> (Vec<u64>, Vec<[f32; 2]>, Vec<f32>, Vec<u32>) {
+        let mut slots = vec![EMPTY; projector.fine_width * projector.fine_height];
+        let count = positions.len();
+        let (mut uv, mut z, mut pixel) = (
+            vec![[f32::NAN; 2]; count],
+            vec![f32::NAN; count],
+            vec![crate::association::NO_POINT; count],
+        );
+        for (i, p) in positions.iter().enumerate() {
+            let Some([pu, pv, pz]) = projector.project(p) else {
+                continue;
+            };
+            (uv[i], z[i]) = ([pu, pv], pz);
+            if let Some(rule) = confidence {
+                // NaN confidences are culled too.
+                let kept = rule.confidences[i] >= rule.minimum;
+                if !kept {
+                    continue;
+                }
+            }
+            let Some((x, y)) = projector.fine_cell(pu, pv) else {
+                continue;
+            };
+            let slot = y * projector.fine_width + x;
+            pixel[i] = slot as u32;
+            let candidate = key(pz, i as u32);
+            if precedes(
+                candidate,
+                slots[slot],
+                confidence.map(|rule| rule.confidences),
+            ) {
+                slots[slot] = candidate;
+            }
+        }
+        (slots, uv, z, pixel)
+    }
+
+    #[test]
+    fn z_buffer_matches_the_point_by_point_reference() {
+        // 90 000 points make several groups; a 600-pixel fine row makes bands of 16 rows, so
+        // the 140 fine rows span nine bands, the last one partial.
+        let (positions, confidences) = awkward_points(90_000, 11);
+        let k = Intrinsics::new(160.0, 160.0, 149.5, 34.5).unwrap();
+        let pose = Pose::from_rotation_translation(
+            nalgebra::Rotation3::from_euler_angles(0.02, -0.03, 0.01).into_inner(),
+            nalgebra::Vector3::new(0.05, -0.02, 0.1),
+        );
+        // Without rotation, equal world depths stay equal camera depths: exact ties.
+        let shifted = Pose::from_rotation_translation(
+            nalgebra::Matrix3::identity(),
+            nalgebra::Vector3::new(0.05, -0.02, 0.5),
+        );
+        let cases = [
+            (&pose, 1, 1.0),
+            (&pose, 2, 0.0),
+            (&shifted, 1, 1.0),
+            (&shifted, 2, 1.0),
+        ];
+        for (pose, supersampling, minimum) in cases {
+            let projector = Projector::new(&k, pose, 300, 70, supersampling, 0.1, 100.0);
+            let rule = ConfidenceRule {
+                confidences: &confidences,
+                minimum,
+            };
+            let (expected, ..) = reference_z_buffer(&projector, &positions, Some(rule));
+            let mut scratch = Scratch::default();
+            rasterise(&projector, &positions, Some(rule), None, &mut scratch);
+            assert!(scratch.slots == expected, "s={supersampling} min={minimum}");
+            let filled = expected.iter().filter(|&&k| k != EMPTY).count();
+            assert!(
+                filled > expected.len() / 3,
+                "the test must cover pixels: {filled}"
+            );
+            // With the index order alone (no confidences) the shifted pose's ties come out
+            // differently: proof that the test has ties to decide.
+            if std::ptr::eq(pose, &shifted) {
+                let by_index = reference_z_buffer(&projector, &positions, None).0;
+                let differ = by_index
+                    .iter()
+                    .zip(&expected)
+                    .filter(|(a, b)| a != b)
+                    .count();
+                assert!(differ > 100, "only {differ} pixels decided by confidence");
+            }
+        }
+        // The association's pass: no confidences, per-point records.
+        let projector = Projector::new(&k, &pose, 300, 70, 2, 0.1, 100.0);
+        let (expected, uv, z, pixel) = reference_z_buffer(&projector, &positions, None);
+        let count = positions.len();
+        let (mut got_uv, mut got_z, mut got_pixel) =
+            (vec![[0.0; 2]; count], vec![0.0; count], vec![0; count]);
+        let records = PointRecords {
+            uv: &mut got_uv,
+            z: &mut got_z,
+            fine_pixel: &mut got_pixel,
+        };
+        let mut scratch = Scratch::default();
+        rasterise(&projector, &positions, None, Some(records), &mut scratch);
+        assert!(scratch.slots == expected);
+        let bits = |values: &[f32]| values.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&got_z), bits(&z));
+        assert_eq!(bits(got_uv.as_flattened()), bits(uv.as_flattened()));
+        assert_eq!(got_pixel, pixel);
     }
 
     #[test]
