@@ -31,12 +31,12 @@
 //!    Each iteration decides every pixel from the state at its start (so it is deterministic
 //!    and parallel); iterations stop early when one changes nothing.
 //!
-//! Cost (`tcod bench splat`, 1,000,000 uniformly random points into 512×512, s = 1), wall
-//! time of one thread on the project's 2-core machine: about 15 ms projecting, binning and
-//! Z-buffering (see `raster.rs`; ~9 ms of it binning), 4 ms of hole filling (random depths
-//! make about half the pixels background points) and 4 ms gathering colours and confidences
-//! of random points (cache and TLB misses). Two threads take about 12 ms. Scratch memory is
-//! pooled between calls.
+//! Cost (`tcod bench splat`, 1,000,000 uniformly random points into 512×512, s = 1, both
+//! threads of the project's 2-core machine): 5–6 ms per call. About 2 ms projecting and
+//! binning (vectorised, see `raster/chunk.rs`), 1 ms Z-buffering, 1.9 ms of hole filling
+//! (random depths make about half the pixels background points) and 1.3 ms gathering colours
+//! and confidences of random points (cache misses, and faulting in the fresh output pages).
+//! Scratch memory is pooled between calls.
 
 use crate::association::NO_POINT;
 use crate::camera::{Intrinsics, Pose};
@@ -45,7 +45,7 @@ use crate::raster::{self, ConfidenceRule, Projector, EMPTY};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// Points to render, structure of arrays; world coordinates (f32), colours RGB in [0,1].
+/// Points to render, structure of arrays; world coordinates (f32), colours RGB in 0–1.
 #[derive(Clone, Copy, Debug)]
 pub struct SplatPoints<'a> {
     pub positions: &'a [[f32; 3]],
@@ -437,8 +437,26 @@ fn fill_holes_once(
 /// `choice[x]` = the number (in [`NEIGHBOURS`]) of the one neighbour at the nearest depth, or
 /// 8 when several neighbours share it (or all are empty), which leaves the choice to the keys.
 /// The rows are padded by one +∞ on each side; `replace` and `choice` are the image width.
-#[inline]
 fn decide_row(rows: [&[f32]; 3], shrink: f32, replace: &mut [u8], choice: &mut [u8]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        unsafe { decide_row_avx2(rows, shrink, replace, choice) };
+        return;
+    }
+    decide_row_body(rows, shrink, replace, choice);
+}
+
+/// [`decide_row_body`] compiled for AVX2: eight lanes instead of four, the same operations
+/// and so the same decisions.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn decide_row_avx2(rows: [&[f32]; 3], shrink: f32, replace: &mut [u8], choice: &mut [u8]) {
+    decide_row_body(rows, shrink, replace, choice);
+}
+
+#[inline(always)]
+fn decide_row_body(rows: [&[f32]; 3], shrink: f32, replace: &mut [u8], choice: &mut [u8]) {
     let width = replace.len();
     let [above, centre, below] = rows;
     let (a, b, c) = (&above[..width], &above[1..=width], &above[2..width + 2]);
