@@ -1271,6 +1271,43 @@ mod tests {
     }
 
     #[test]
+    fn every_code_path_of_the_decision_rows_agrees() {
+        // The test above runs the path this CPU picks (AVX2 on CI); this one holds the
+        // baseline build to the same decisions. Coarse depths and empty (+inf) pixels make
+        // exact ties; 203 is not a multiple of any vector width.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let width = 203;
+        let row = |rng: &mut rand_chacha::ChaCha8Rng| -> Vec<f32> {
+            (0..width + 2)
+                .map(|_| {
+                    if rng.gen_bool(0.3) {
+                        f32::INFINITY
+                    } else {
+                        1.0 + rng.gen_range(0..6) as f32 * 0.5
+                    }
+                })
+                .collect()
+        };
+        let mut replaced = 0;
+        for shrink in [1.0, 1.0 / 1.1, 0.5] {
+            let rows = [row(&mut rng), row(&mut rng), row(&mut rng)];
+            let rows = [&rows[0][..], &rows[1][..], &rows[2][..]];
+            let (mut replace, mut choice) = (vec![9; width], vec![9; width]);
+            decide_row(rows, shrink, &mut replace, &mut choice);
+            let (mut baseline_replace, mut baseline_choice) = (vec![9; width], vec![9; width]);
+            decide_row_body(rows, shrink, &mut baseline_replace, &mut baseline_choice);
+            assert_eq!(replace, baseline_replace, "shrink {shrink}");
+            assert_eq!(choice, baseline_choice, "shrink {shrink}");
+            replaced += replace.iter().filter(|&&r| r == 1).count();
+        }
+        assert!(
+            replaced > 20,
+            "the rows must hold holes or background: {replaced}"
+        );
+    }
+
+    #[test]
     fn bad_inputs_are_typed_errors() {
         let positions = [[0.0f32; 3]; 2];
         let colours = [[0.0f32; 3]; 1];
