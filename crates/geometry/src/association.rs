@@ -80,7 +80,8 @@ impl Association {
 /// keeps per fine pixel the front-most point (ties to the lower index).
 ///
 /// # Panics
-/// When `supersampling` is 0, `z_near ≥ z_far`, or there are `u32::MAX` points or more.
+/// When `supersampling` is 0, `z_near ≥ z_far`, there are `u32::MAX` points or more, or the
+/// supersampled grid has 2^32 - 1 pixels or more.
 #[allow(clippy::too_many_arguments)] // the agreed API (notes/splat_api.md)
 pub fn associate(
     positions: &[[f32; 3]],

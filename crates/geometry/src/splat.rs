@@ -184,7 +184,8 @@ pub struct SplatOutput {
 /// exact rule.
 ///
 /// # Panics
-/// When `points` or `config` fail their `validate()` (a caller bug: validate user input first).
+/// When `points` or `config` fail their `validate()` (a caller bug: validate user input first),
+/// or when the supersampled grid `s·W × s·H` has 2^32 - 1 pixels or more.
 pub fn splat(
     points: &SplatPoints,
     intrinsics: &Intrinsics,

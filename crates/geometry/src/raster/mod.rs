@@ -311,6 +311,14 @@ pub(crate) fn rasterise(
     if let Some(rule) = confidence {
         assert_eq!(rule.confidences.len(), count, "one confidence per point");
     }
+    // Fine pixels are numbered in 32 bits (u32::MAX means "none").
+    let fine_pixels = projector.fine_width as u64 * projector.fine_height as u64;
+    assert!(
+        fine_pixels < u32::MAX as u64,
+        "a fine grid of {}×{} pixels is larger than the renderer supports (2^32 - 1)",
+        projector.fine_width,
+        projector.fine_height
+    );
     let bands = Bands::new(projector.fine_width, projector.fine_height);
     // A few groups per thread, so that work stealing evens out a thread that gets less CPU.
     let groups = (4 * rayon::current_num_threads())
