@@ -187,11 +187,22 @@ impl FusionConfig {
                 "must be finite and ≥ 0",
             ));
         }
-        if self.match_supersampling == 0 {
-            return Err(invalid("match_supersampling", 0, "must be ≥ 1"));
+        // The messages below say 8.
+        const _: () = assert!(tcod_geometry::splat::MAX_SUPERSAMPLING == 8);
+        let supersampling = 1..=tcod_geometry::splat::MAX_SUPERSAMPLING;
+        if !supersampling.contains(&self.match_supersampling) {
+            return Err(invalid(
+                "match_supersampling",
+                self.match_supersampling,
+                "must be 1 to 8",
+            ));
         }
-        if self.prior_supersampling == 0 {
-            return Err(invalid("prior_supersampling", 0, "must be ≥ 1"));
+        if !supersampling.contains(&self.prior_supersampling) {
+            return Err(invalid(
+                "prior_supersampling",
+                self.prior_supersampling,
+                "must be 1 to 8",
+            ));
         }
         if !(self.z_near.is_finite() && self.z_near > 0.0) {
             return Err(invalid("z_near", self.z_near, "must be finite and > 0"));
@@ -324,6 +335,17 @@ mod tests {
         assert!(crate::prior::prior_splat_config(&FusionConfig::default())
             .validate()
             .is_ok());
+        let c = FusionConfig {
+            prior_supersampling: 9,
+            ..FusionConfig::default()
+        };
+        assert!(matches!(
+            c.validate(),
+            Err(ConfigError::Invalid {
+                field: "prior_supersampling",
+                ..
+            })
+        ));
         let c = FusionConfig {
             match_supersampling: 0,
             ..FusionConfig::default()

@@ -81,7 +81,7 @@ impl Association {
 ///
 /// # Panics
 /// When `supersampling` is 0, `z_near ≥ z_far`, there are `u32::MAX` points or more, or the
-/// supersampled grid has 2^32 - 1 pixels or more.
+/// supersampled grid has 2^32 - 1 pixels or more or a side over 2^24.
 #[allow(clippy::too_many_arguments)] // the agreed API (notes/splat_api.md)
 pub fn associate(
     positions: &[[f32; 3]],

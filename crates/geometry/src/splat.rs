@@ -64,7 +64,7 @@ pub enum SplatError {
     },
     #[error("{0} points is more than the renderer can index (at most u32::MAX - 1)")]
     TooManyPoints(usize),
-    #[error("supersampling factor must be at least 1, got {0}")]
+    #[error("supersampling factor must be 1 to {MAX_SUPERSAMPLING}, got {0}")]
     BadSupersampling(usize),
     #[error(
         "z range must satisfy 0 < z_near < z_far (both finite), got z_near={z_near} z_far={z_far}"
@@ -118,6 +118,10 @@ impl<'a> SplatPoints<'a> {
     }
 }
 
+/// The largest supersampling factor: the fine grid holds 8 bytes per sample, so `s = 8`
+/// already renders a 1920×1080 frame into 1 GiB (the release uses 1 and 2).
+pub const MAX_SUPERSAMPLING: usize = 8;
+
 /// Parameters of [`splat`]; the defaults are the release's prior render.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -155,7 +159,7 @@ impl Default for SplatConfig {
 
 impl SplatConfig {
     pub fn validate(&self) -> Result<(), SplatError> {
-        if self.supersampling == 0 {
+        if !(1..=MAX_SUPERSAMPLING).contains(&self.supersampling) {
             return Err(SplatError::BadSupersampling(self.supersampling));
         }
         let (z_near, z_far) = (self.z_near, self.z_far);
@@ -185,7 +189,7 @@ pub struct SplatOutput {
 ///
 /// # Panics
 /// When `points` or `config` fail their `validate()` (a caller bug: validate user input first),
-/// or when the supersampled grid `s·W × s·H` has 2^32 - 1 pixels or more.
+/// or when the supersampled grid `s·W × s·H` has 2^32 - 1 pixels or more or a side over 2^24.
 pub fn splat(
     points: &SplatPoints,
     intrinsics: &Intrinsics,
@@ -1334,6 +1338,11 @@ mod tests {
             ..SplatConfig::default()
         };
         assert_eq!(zero.validate(), Err(SplatError::BadSupersampling(0)));
+        let huge = SplatConfig {
+            supersampling: MAX_SUPERSAMPLING + 1,
+            ..SplatConfig::default()
+        };
+        assert_eq!(huge.validate(), Err(SplatError::BadSupersampling(9)));
         let parsed: SplatConfig = serde_json::from_str(r#"{"supersampling": 2}"#).unwrap();
         assert_eq!(parsed.supersampling, 2);
         assert_eq!(parsed.hole_filling_iterations, 2);

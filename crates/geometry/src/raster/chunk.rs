@@ -6,7 +6,7 @@
 
 use super::{Bands, Projector};
 
-/// Points per chunk of the first pass: the chunk's projections (14 KiB) stay in L1.
+/// Points per chunk of the first pass: the chunk's projections (12 KiB) stay in L1.
 pub(super) const BIN_CHUNK: usize = 512;
 
 /// The projections of one chunk of points, in 32-bit lanes so that the projection loop
@@ -37,7 +37,7 @@ impl ChunkProjection {
     }
 }
 
-/// What the projection loop needs to know, flattened into plain numbers.
+/// What the projection loop needs besides the points.
 #[derive(Clone, Copy)]
 pub(super) struct ChunkRule<'a> {
     pub(super) projector: &'a Projector,
@@ -145,7 +145,8 @@ fn project_chunk_body<const CULL_BY_CONFIDENCE: bool>(
         let x = if x < fine_width { x } else { 0.0 };
         let y = if y > 0.0 { y } else { 0.0 };
         let y = if y < fine_height { y } else { 0.0 };
-        // SAFETY: `x` and `y` are finite and in [0, 2^24] (the grid size), so they fit an i32.
+        // SAFETY: `x` and `y` are finite and in [0, grid size), and `rasterise` asserts that
+        // the grid is at most 2^24 on a side, so they fit an i32.
         let (column, row) = unsafe {
             (
                 x.to_int_unchecked::<i32>() as u32,

@@ -311,11 +311,13 @@ pub(crate) fn rasterise(
     if let Some(rule) = confidence {
         assert_eq!(rule.confidences.len(), count, "one confidence per point");
     }
-    // Fine pixels are numbered in 32 bits (u32::MAX means "none").
+    // Fine pixels are numbered in 32 bits (u32::MAX means "none"), and their coordinates must
+    // be exact in f32 (the chunk projection relies on both).
     let fine_pixels = projector.fine_width as u64 * projector.fine_height as u64;
     assert!(
-        fine_pixels < u32::MAX as u64,
-        "a fine grid of {}×{} pixels is larger than the renderer supports (2^32 - 1)",
+        fine_pixels < u32::MAX as u64 && projector.fine_width.max(projector.fine_height) <= 1 << 24,
+        "a fine grid of {}×{} pixels is larger than the renderer supports \
+         (2^32 - 1 pixels, 2^24 on a side)",
         projector.fine_width,
         projector.fine_height
     );
