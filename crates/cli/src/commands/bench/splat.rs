@@ -105,8 +105,16 @@ fn load_average() -> Option<f64> {
     text.split_whitespace().next()?.parse().ok()
 }
 
-/// Median milliseconds of `repeats` calls of `f`, after one warm-up call.
-fn time_ms<T>(repeats: usize, progress: &ProgressBar, mut f: impl FnMut() -> T) -> f64 {
+/// Milliseconds per call over the timed calls: the median is the figure; the fastest call
+/// shows what the code costs when nothing else disturbs the machine.
+#[derive(Clone, Copy)]
+struct Timing {
+    median: f64,
+    fastest: f64,
+}
+
+/// Times `repeats` calls of `f`, after one warm-up call.
+fn time_ms<T>(repeats: usize, progress: &ProgressBar, mut f: impl FnMut() -> T) -> Timing {
     std::hint::black_box(f());
     let mut times: Vec<f64> = (0..repeats)
         .map(|_| {
@@ -118,7 +126,10 @@ fn time_ms<T>(repeats: usize, progress: &ProgressBar, mut f: impl FnMut() -> T) 
         })
         .collect();
     times.sort_by(f64::total_cmp);
-    times[times.len() / 2]
+    Timing {
+        median: times[times.len() / 2],
+        fastest: times[0],
+    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -194,9 +205,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 "height": height,
                 "threads": threads,
                 "repeats": args.repeats,
-                "splat_s1_ms": splat_s1,
-                "splat_s2_ms": splat_s2,
-                "associate_s2_ms": associate_s2,
+                "splat_s1_ms": splat_s1.median,
+                "splat_s2_ms": splat_s2.median,
+                "associate_s2_ms": associate_s2.median,
+                "splat_s1_fastest_ms": splat_s1.fastest,
+                "splat_s2_fastest_ms": splat_s2.fastest,
+                "associate_s2_fastest_ms": associate_s2.fastest,
                 "target_s1_ms": TARGET_S1_MS,
                 "coverage_s1": coverage,
                 "load_average_1min": load,
@@ -208,16 +222,23 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 "splat benchmark: {} points into {width}x{height}, rayon threads: {threads}, median of {} calls",
                 args.points, args.repeats
             );
-            let verdict = if splat_s1 <= TARGET_S1_MS {
+            let verdict = if splat_s1.median <= TARGET_S1_MS {
                 "meets"
             } else {
                 "misses"
             };
+            let line = |name: &str, timing: Timing| {
+                format!(
+                    "  {name:<15} {:8.2} ms  (fastest {:.2})",
+                    timing.median, timing.fastest
+                )
+            };
             println!(
-                "  splat s=1       {splat_s1:8.2} ms  ({verdict} the {TARGET_S1_MS} ms target)"
+                "{}  {verdict} the {TARGET_S1_MS} ms target",
+                line("splat s=1", splat_s1)
             );
-            println!("  splat s=2       {splat_s2:8.2} ms");
-            println!("  associate s=2   {associate_s2:8.2} ms");
+            println!("{}", line("splat s=2", splat_s2));
+            println!("{}", line("associate s=2", associate_s2));
             println!("  s=1 coverage    {:8.1} %", 100.0 * coverage);
             if let Some(load) = load {
                 println!(
