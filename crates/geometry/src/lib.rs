@@ -6,6 +6,7 @@ pub mod association;
 pub mod camera;
 pub mod filters;
 pub mod flow;
+mod hole_filling;
 pub mod image;
 pub mod projection;
 mod raster;

@@ -1,0 +1,482 @@
+//! Hole filling and background-point removal (stage 4 of the splat renderer; the rule is
+//! stated in the `splat` module documentation): the decisions are made on f32 depth planes
+//! in vectorised rows, then only the replaced pixels look up their front-most neighbour.
+
+use crate::raster::{self, Scratch, EMPTY};
+use rayon::prelude::*;
+
+/// Runs `iterations` passes of hole filling on `scratch.keys` (`width × height`, the
+/// reduced Z-buffer), leaving the result there; stops early after a pass that changes
+/// nothing. `confidences` break ties of equal depth.
+pub(crate) fn fill_holes(
+    scratch: &mut Scratch,
+    width: usize,
+    height: usize,
+    iterations: usize,
+    background_ratio: f32,
+    confidences: &[f32],
+) {
+    if iterations == 0 {
+        return;
+    }
+    let Scratch {
+        keys,
+        next,
+        depth,
+        next_depth,
+        ..
+    } = scratch;
+    let shrink = 1.0 / (1.0 + background_ratio);
+    // Every pass overwrites all of `next` and the interior rows of `next_depth`.
+    raster::resize_uninitialised(next, keys.len());
+    padded_depths(keys, width, height, depth);
+    resize_with_infinite_border(next_depth, width, height);
+    for _ in 0..iterations {
+        let changed = fill_holes_once(
+            Plane { keys, depth },
+            PlaneMut {
+                keys: next,
+                depth: next_depth,
+            },
+            width,
+            height,
+            shrink,
+            confidences,
+        );
+        std::mem::swap(keys, next);
+        std::mem::swap(depth, next_depth);
+        if !changed {
+            break;
+        }
+    }
+}
+
+/// Neighbour offsets, numbered 0..8 in reading order (the centre left out).
+const NEIGHBOURS: [(isize, isize); 8] = [
+    (-1, -1),
+    (0, -1),
+    (1, -1),
+    (-1, 0),
+    (1, 0),
+    (-1, 1),
+    (0, 1),
+    (1, 1),
+];
+
+/// The keys of the eight neighbours of `(x, y)`, [`EMPTY`] outside the image.
+#[inline]
+fn neighbourhood(keys: &[u64], width: usize, height: usize, x: usize, y: usize) -> [u64; 8] {
+    if x >= 1 && y >= 1 && x + 1 < width && y + 1 < height {
+        let i = y * width + x;
+        let (up, down) = (i - width, i + width);
+        return [
+            keys[up - 1],
+            keys[up],
+            keys[up + 1],
+            keys[i - 1],
+            keys[i + 1],
+            keys[down - 1],
+            keys[down],
+            keys[down + 1],
+        ];
+    }
+    NEIGHBOURS.map(|(dx, dy)| {
+        let (nx, ny) = (x as isize + dx, y as isize + dy);
+        if nx < 0 || ny < 0 || nx >= width as isize || ny >= height as isize {
+            EMPTY
+        } else {
+            keys[ny as usize * width + nx as usize]
+        }
+    })
+}
+
+/// Rows of hole filling per task: enough work to amortise a task, enough tasks to balance.
+const HOLE_FILLING_ROWS: usize = 16;
+
+/// Resizes `plane` to `(width + 2) × (height + 2)` depths with +∞ in the top and bottom
+/// rows; the other rows keep stale values (every pass overwrites them whole, padding included).
+fn resize_with_infinite_border(plane: &mut Vec<f32>, width: usize, height: usize) {
+    let padded_width = width + 2;
+    plane.resize(padded_width * (height + 2), f32::INFINITY);
+    plane[..padded_width].fill(f32::INFINITY);
+    plane[padded_width * (height + 1)..].fill(f32::INFINITY);
+}
+
+/// Writes into `plane` the depths of the `width × height` keys, padded by one +∞ pixel on
+/// every side (+∞ also where a pixel is empty).
+fn padded_depths(keys: &[u64], width: usize, height: usize, plane: &mut Vec<f32>) {
+    let padded_width = width + 2;
+    resize_with_infinite_border(plane, width, height);
+    plane[padded_width..padded_width * (height + 1)]
+        .par_chunks_mut(padded_width)
+        .zip(keys.par_chunks(width.max(1)))
+        .with_min_len(HOLE_FILLING_ROWS)
+        .for_each(|(row, keys)| {
+            row[0] = f32::INFINITY;
+            row[padded_width - 1] = f32::INFINITY;
+            for (depth, &k) in row[1..=width].iter_mut().zip(keys) {
+                *depth = key_to_depth(k);
+            }
+        });
+}
+
+/// The depth of a key, +∞ for [`EMPTY`].
+#[inline]
+fn key_to_depth(k: u64) -> f32 {
+    if k == EMPTY {
+        f32::INFINITY
+    } else {
+        raster::key_depth(k)
+    }
+}
+
+/// The smaller of two depths (no NaN here), written so that it compiles to one `minps`.
+#[inline(always)]
+fn min(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+#[inline(always)]
+fn max(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The state of hole filling: `W×H` keys and their padded depths (see [`padded_depths`]).
+struct Plane<'a> {
+    keys: &'a [u64],
+    depth: &'a [f32],
+}
+
+/// The next state, laid out like [`Plane`]; the padding of `depth` must already be +∞.
+struct PlaneMut<'a> {
+    keys: &'a mut [u64],
+    depth: &'a mut [f32],
+}
+
+/// One pass of hole filling and background removal from `state` into `next`. Returns
+/// whether any pixel changed.
+///
+/// The decision is made on depths, +∞ for empty pixels and outside the image: a mask "holds
+/// a counted neighbour" when its nearest depth is below `limit`, so a pixel is replaced when
+/// the farthest of the eight masks' nearest depths is below `limit`. `limit` is `z ·
+/// shrink` for an occupied centre (only clearly nearer neighbours count) and +∞ for an empty
+/// one (`∞ · shrink = ∞`: any occupied neighbour counts). That is sixteen minima, seven
+/// maxima and a comparison per pixel on f32 lanes, which vectorise; only the replaced pixels
+/// then look for their front-most neighbour among the keys (ties by the full order).
+fn fill_holes_once(
+    state: Plane<'_>,
+    next: PlaneMut<'_>,
+    width: usize,
+    height: usize,
+    shrink: f32,
+    confidences: &[f32],
+) -> bool {
+    let padded_width = width + 2;
+    let Plane { keys, depth } = state;
+    let interior = &mut next.depth[padded_width..padded_width * (height + 1)];
+    next.keys
+        .par_chunks_mut((width * HOLE_FILLING_ROWS).max(1))
+        .zip(interior.par_chunks_mut(padded_width * HOLE_FILLING_ROWS))
+        .enumerate()
+        .map(|(block, (out_keys, out_depth))| {
+            let mut changed = false;
+            let mut replace = vec![0u8; width.next_multiple_of(8)];
+            let mut choice = vec![0u8; width];
+            let rows = out_keys
+                .chunks_mut(width.max(1))
+                .zip(out_depth.chunks_mut(padded_width));
+            for (row, (out_keys, out_depth)) in rows.enumerate() {
+                let y = block * HOLE_FILLING_ROWS + row;
+                let above = &depth[y * padded_width..][..padded_width];
+                let centre = &depth[(y + 1) * padded_width..][..padded_width];
+                let below = &depth[(y + 2) * padded_width..][..padded_width];
+                decide_row(
+                    [above, centre, below],
+                    shrink,
+                    &mut replace[..width],
+                    &mut choice,
+                );
+                let row_keys = &keys[y * width..][..width];
+                out_keys.copy_from_slice(row_keys);
+                out_depth.copy_from_slice(centre);
+                // Eight decisions (0 or 1 each) per word: skip words with none, visit the rest
+                // bit by bit (a branch per pixel would be mispredicted on noisy input).
+                for (word_index, word) in replace.chunks_exact(8).enumerate() {
+                    let mut word = u64::from_le_bytes(word.try_into().expect("8 bytes"));
+                    while word != 0 {
+                        let x = word_index * 8 + (word.trailing_zeros() / 8) as usize;
+                        word &= word - 1;
+                        let nearest = match NEIGHBOURS.get(choice[x] as usize) {
+                            // The only neighbour at the nearest depth, so the front-most one.
+                            Some(&(dx, dy)) => {
+                                let (nx, ny) = (x as isize + dx, y as isize + dy);
+                                keys[ny as usize * width + nx as usize]
+                            }
+                            None => nearest_neighbour(keys, width, height, x, y, confidences),
+                        };
+                        changed |= nearest != row_keys[x];
+                        out_keys[x] = nearest;
+                        out_depth[x + 1] = raster::key_depth(nearest);
+                    }
+                }
+            }
+            changed
+        })
+        .reduce(|| false, |a, b| a | b)
+}
+
+/// `replace[x]` = 1 when pixel `x` of the centre row is a hole or a background point, else 0;
+/// `choice[x]` = the number (in [`NEIGHBOURS`]) of the one neighbour at the nearest depth, or
+/// 8 when several neighbours share it (or all are empty), which leaves the choice to the keys.
+/// The rows are padded by one +∞ on each side; `replace` and `choice` are the image width.
+fn decide_row(rows: [&[f32]; 3], shrink: f32, replace: &mut [u8], choice: &mut [u8]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2, checked just above.
+        unsafe { decide_row_avx2(rows, shrink, replace, choice) };
+        return;
+    }
+    decide_row_body(rows, shrink, replace, choice);
+}
+
+/// [`decide_row_body`] compiled for AVX2: eight lanes instead of four, the same operations
+/// and so the same decisions.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn decide_row_avx2(rows: [&[f32]; 3], shrink: f32, replace: &mut [u8], choice: &mut [u8]) {
+    decide_row_body(rows, shrink, replace, choice);
+}
+
+#[inline(always)]
+fn decide_row_body(rows: [&[f32]; 3], shrink: f32, replace: &mut [u8], choice: &mut [u8]) {
+    let width = replace.len();
+    let [above, centre, below] = rows;
+    let (a, b, c) = (&above[..width], &above[1..=width], &above[2..width + 2]);
+    let (d, m, e) = (&centre[..width], &centre[1..=width], &centre[2..width + 2]);
+    let (f, g, h) = (&below[..width], &below[1..=width], &below[2..width + 2]);
+    let choice = &mut choice[..width];
+    for x in 0..width {
+        // Neighbours in reading order: a b c / d · e / f g h.
+        let (ab, bc, fg, gh) = (
+            min(a[x], b[x]),
+            min(b[x], c[x]),
+            min(f[x], g[x]),
+            min(g[x], h[x]),
+        );
+        let left = min(min(a[x], d[x]), f[x]);
+        let right = min(min(c[x], e[x]), h[x]);
+        let top = min(ab, c[x]);
+        let bottom = min(fg, h[x]);
+        let top_left = min(ab, d[x]);
+        let top_right = min(bc, e[x]);
+        let bottom_left = min(fg, d[x]);
+        let bottom_right = min(gh, e[x]);
+        let sides = max(max(left, right), max(top, bottom));
+        let corners = max(max(top_left, top_right), max(bottom_left, bottom_right));
+        replace[x] = (max(sides, corners) < m[x] * shrink) as u8;
+        let nearest = min(min(top, bottom), min(d[x], e[x]));
+        let neighbours = [a[x], b[x], c[x], d[x], e[x], f[x], g[x], h[x]];
+        let mut at_nearest = 0u8;
+        let mut first = 8u8;
+        for (i, &z) in neighbours.iter().enumerate().rev() {
+            let here = z == nearest;
+            at_nearest += here as u8;
+            first = if here { i as u8 } else { first };
+        }
+        // An empty neighbourhood has eight neighbours "at" +∞.
+        choice[x] = if at_nearest == 1 { first } else { 8 };
+    }
+}
+
+/// The front-most occupied neighbour of `(x, y)` in the renderer's order (at least one must
+/// be occupied).
+#[inline]
+fn nearest_neighbour(
+    keys: &[u64],
+    width: usize,
+    height: usize,
+    x: usize,
+    y: usize,
+    confidences: &[f32],
+) -> u64 {
+    let neighbours = neighbourhood(keys, width, height, x, y);
+    // Keys order by depth, then index; only equal depths need the confidences.
+    let nearest = neighbours.iter().copied().fold(EMPTY, u64::min);
+    let tied = neighbours.iter().fold(false, |tied, &k| {
+        tied | ((k >> 32 == nearest >> 32) & (k != nearest))
+    });
+    if !tied {
+        return nearest;
+    }
+    neighbours.iter().copied().fold(EMPTY, |best, k| {
+        if raster::precedes(k, best, Some(confidences)) {
+            k
+        } else {
+            best
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The eight one-sided masks as bit sets over [`NEIGHBOURS`] (the module documentation's
+    /// rule, spelled out literally for the reference below).
+    const MASKS: [u8; 8] = [
+        0b0010_1001, // left column: 0, 3, 5
+        0b1001_0100, // right column: 2, 4, 7
+        0b0000_0111, // top row: 0, 1, 2
+        0b1110_0000, // bottom row: 5, 6, 7
+        0b0000_1011, // top-left L: 0, 1, 3
+        0b0001_0110, // top-right L: 1, 2, 4
+        0b0110_1000, // bottom-left L: 3, 5, 6
+        0b1101_0000, // bottom-right L: 4, 6, 7
+    ];
+
+    /// One pass of hole filling written pixel by pixel from the documented rule, with
+    /// neighbours counted per mask: the oracle of the vectorised pass.
+    fn fill_holes_reference(
+        keys: &[u64],
+        width: usize,
+        height: usize,
+        background_ratio: f32,
+        confidences: &[f32],
+    ) -> (Vec<u64>, bool) {
+        let shrink = 1.0 / (1.0 + background_ratio);
+        let mut next = keys.to_vec();
+        for y in 0..height {
+            for x in 0..width {
+                let centre = keys[y * width + x];
+                let neighbours = neighbourhood(keys, width, height, x, y);
+                let counts = |k: u64| {
+                    k != EMPTY
+                        && (centre == EMPTY
+                            || raster::key_depth(k) < raster::key_depth(centre) * shrink)
+                };
+                let set = neighbours
+                    .iter()
+                    .enumerate()
+                    .fold(0u8, |set, (bit, &k)| set | ((counts(k) as u8) << bit));
+                if MASKS.iter().all(|&mask| set & mask != 0) {
+                    next[y * width + x] = neighbours.iter().copied().fold(EMPTY, |best, k| {
+                        if raster::precedes(k, best, Some(confidences)) {
+                            k
+                        } else {
+                            best
+                        }
+                    });
+                }
+            }
+        }
+        let changed = next != keys;
+        (next, changed)
+    }
+
+    #[test]
+    fn vectorised_hole_filling_matches_the_rule_pixel_by_pixel() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let points = 200;
+        let confidences: Vec<f32> = (0..points).map(|_| rng.gen_range(0..3) as f32).collect();
+        for (width, height) in [(1, 1), (1, 9), (9, 1), (2, 3), (13, 7), (40, 37), (64, 20)] {
+            for empty_share in [0.05, 0.3, 0.7] {
+                // Coarse depths make exact ties; some ratios sit exactly on depth ratios.
+                let mut keys: Vec<u64> = (0..width * height)
+                    .map(|_| {
+                        if rng.gen_bool(empty_share) {
+                            EMPTY
+                        } else {
+                            let z = 1.0 + rng.gen_range(0..12) as f32 * 0.25;
+                            raster::key(z, rng.gen_range(0..points as u32))
+                        }
+                    })
+                    .collect();
+                for ratio in [0.0, 0.1, 0.25, 1.0] {
+                    let shrink = 1.0 / (1.0 + ratio);
+                    let mut depth = Vec::new();
+                    padded_depths(&keys, width, height, &mut depth);
+                    let mut next = vec![7; keys.len()];
+                    // Stale values where a pass must overwrite them.
+                    let mut next_depth = vec![-1.0; (width + 2) * (height + 2)];
+                    resize_with_infinite_border(&mut next_depth, width, height);
+                    let changed = fill_holes_once(
+                        Plane {
+                            keys: &keys,
+                            depth: &depth,
+                        },
+                        PlaneMut {
+                            keys: &mut next,
+                            depth: &mut next_depth,
+                        },
+                        width,
+                        height,
+                        shrink,
+                        &confidences,
+                    );
+                    let (expected, expected_changed) =
+                        fill_holes_reference(&keys, width, height, ratio, &confidences);
+                    assert_eq!(next, expected, "{width}x{height} ratio {ratio}");
+                    assert_eq!(changed, expected_changed);
+                    let mut expected_depth = Vec::new();
+                    padded_depths(&expected, width, height, &mut expected_depth);
+                    assert_eq!(
+                        next_depth.iter().map(|z| z.to_bits()).collect::<Vec<_>>(),
+                        expected_depth
+                            .iter()
+                            .map(|z| z.to_bits())
+                            .collect::<Vec<_>>()
+                    );
+                    if ratio == 0.1 {
+                        keys = next;
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn every_code_path_of_the_decision_rows_agrees() {
+        // The test above runs the path this CPU picks (AVX2 on CI); this one holds the
+        // baseline build to the same decisions. Coarse depths and empty (+inf) pixels make
+        // exact ties; 203 is not a multiple of any vector width.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let width = 203;
+        let row = |rng: &mut rand_chacha::ChaCha8Rng| -> Vec<f32> {
+            (0..width + 2)
+                .map(|_| {
+                    if rng.gen_bool(0.3) {
+                        f32::INFINITY
+                    } else {
+                        1.0 + rng.gen_range(0..6) as f32 * 0.5
+                    }
+                })
+                .collect()
+        };
+        let mut replaced = 0;
+        for shrink in [1.0, 1.0 / 1.1, 0.5] {
+            let rows = [row(&mut rng), row(&mut rng), row(&mut rng)];
+            let rows = [&rows[0][..], &rows[1][..], &rows[2][..]];
+            let (mut replace, mut choice) = (vec![9; width], vec![9; width]);
+            decide_row(rows, shrink, &mut replace, &mut choice);
+            let (mut baseline_replace, mut baseline_choice) = (vec![9; width], vec![9; width]);
+            decide_row_body(rows, shrink, &mut baseline_replace, &mut baseline_choice);
+            assert_eq!(replace, baseline_replace, "shrink {shrink}");
+            assert_eq!(choice, baseline_choice, "shrink {shrink}");
+            replaced += replace.iter().filter(|&&r| r == 1).count();
+        }
+        assert!(
+            replaced > 20,
+            "the rows must hold holes or background: {replaced}"
+        );
+    }
+}
