@@ -2,6 +2,7 @@
 //! stated in the `splat` module documentation): the decisions are made on f32 depth planes
 //! in vectorised rows, then only the replaced pixels look up their front-most neighbour.
 
+use crate::association::NO_POINT;
 use crate::raster::{self, Scratch, EMPTY};
 use rayon::prelude::*;
 
@@ -24,19 +25,23 @@ pub(crate) fn fill_holes(
         next,
         depth,
         next_depth,
+        index,
+        next_index,
         ..
     } = scratch;
     let shrink = 1.0 / (1.0 + background_ratio);
-    // Every pass overwrites all of `next` and the interior rows of `next_depth`.
+    // Every pass overwrites all of `next` and the interior rows of the next planes.
     raster::resize_uninitialised(next, keys.len());
-    padded_depths(keys, width, height, depth);
-    resize_with_infinite_border(next_depth, width, height);
+    padded_planes(keys, width, height, depth, index);
+    resize_with_border(next_depth, width, height, f32::INFINITY);
+    resize_with_border(next_index, width, height, NO_POINT);
     for _ in 0..iterations {
         let changed = fill_holes_once(
-            Plane { keys, depth },
+            Plane { keys, depth, index },
             PlaneMut {
                 keys: next,
                 depth: next_depth,
+                index: next_index,
             },
             width,
             height,
@@ -45,6 +50,7 @@ pub(crate) fn fill_holes(
         );
         std::mem::swap(keys, next);
         std::mem::swap(depth, next_depth);
+        std::mem::swap(index, next_index);
         if !changed {
             break;
         }
@@ -93,29 +99,44 @@ fn neighbourhood(keys: &[u64], width: usize, height: usize, x: usize, y: usize) 
 /// Rows of hole filling per task: enough work to amortise a task, enough tasks to balance.
 const HOLE_FILLING_ROWS: usize = 16;
 
-/// Resizes `plane` to `(width + 2) × (height + 2)` depths with +∞ in the top and bottom
-/// rows; the other rows keep stale values (every pass overwrites them whole, padding included).
-fn resize_with_infinite_border(plane: &mut Vec<f32>, width: usize, height: usize) {
+/// Resizes `plane` to `(width + 2) × (height + 2)` values with `border` in the top and
+/// bottom rows; the other rows keep stale values (every pass overwrites them whole, padding
+/// included).
+fn resize_with_border<T: Copy>(plane: &mut Vec<T>, width: usize, height: usize, border: T) {
     let padded_width = width + 2;
-    plane.resize(padded_width * (height + 2), f32::INFINITY);
-    plane[..padded_width].fill(f32::INFINITY);
-    plane[padded_width * (height + 1)..].fill(f32::INFINITY);
+    plane.resize(padded_width * (height + 2), border);
+    plane[..padded_width].fill(border);
+    plane[padded_width * (height + 1)..].fill(border);
 }
 
-/// Writes into `plane` the depths of the `width × height` keys, padded by one +∞ pixel on
-/// every side (+∞ also where a pixel is empty).
-fn padded_depths(keys: &[u64], width: usize, height: usize, plane: &mut Vec<f32>) {
+/// Writes into `depth` and `index` the depths and point indices of the `width × height`
+/// keys, padded by one pixel on every side (+∞ and `NO_POINT` there and at empty pixels).
+fn padded_planes(
+    keys: &[u64],
+    width: usize,
+    height: usize,
+    depth: &mut Vec<f32>,
+    index: &mut Vec<u32>,
+) {
     let padded_width = width + 2;
-    resize_with_infinite_border(plane, width, height);
-    plane[padded_width..padded_width * (height + 1)]
+    resize_with_border(depth, width, height, f32::INFINITY);
+    resize_with_border(index, width, height, NO_POINT);
+    let interior = padded_width..padded_width * (height + 1);
+    depth[interior.clone()]
         .par_chunks_mut(padded_width)
+        .zip(index[interior].par_chunks_mut(padded_width))
         .zip(keys.par_chunks(width.max(1)))
         .with_min_len(HOLE_FILLING_ROWS)
-        .for_each(|(row, keys)| {
-            row[0] = f32::INFINITY;
-            row[padded_width - 1] = f32::INFINITY;
-            for (depth, &k) in row[1..=width].iter_mut().zip(keys) {
+        .for_each(|((depth_row, index_row), keys)| {
+            depth_row[0] = f32::INFINITY;
+            depth_row[padded_width - 1] = f32::INFINITY;
+            index_row[0] = NO_POINT;
+            index_row[padded_width - 1] = NO_POINT;
+            for (depth, &k) in depth_row[1..=width].iter_mut().zip(keys) {
                 *depth = key_to_depth(k);
+            }
+            for (index, &k) in index_row[1..=width].iter_mut().zip(keys) {
+                *index = raster::key_index(k);
             }
         });
 }
@@ -149,16 +170,19 @@ fn max(a: f32, b: f32) -> f32 {
     }
 }
 
-/// The state of hole filling: `W×H` keys and their padded depths (see [`padded_depths`]).
+/// The state of hole filling: `W×H` keys and their padded depths and point indices (see
+/// [`padded_planes`]).
 struct Plane<'a> {
     keys: &'a [u64],
     depth: &'a [f32],
+    index: &'a [u32],
 }
 
-/// The next state, laid out like [`Plane`]; the padding of `depth` must already be +∞.
+/// The next state, laid out like [`Plane`]; the padding must already be +∞ and `NO_POINT`.
 struct PlaneMut<'a> {
     keys: &'a mut [u64],
     depth: &'a mut [f32],
+    index: &'a mut [u32],
 }
 
 /// One pass of hole filling and background removal from `state` into `next`. Returns
@@ -180,33 +204,45 @@ fn fill_holes_once(
     confidences: &[f32],
 ) -> bool {
     let padded_width = width + 2;
-    let Plane { keys, depth } = state;
-    let interior = &mut next.depth[padded_width..padded_width * (height + 1)];
+    let Plane { keys, depth, index } = state;
+    let interior = padded_width..padded_width * (height + 1);
+    let block_samples = padded_width * HOLE_FILLING_ROWS;
     next.keys
         .par_chunks_mut((width * HOLE_FILLING_ROWS).max(1))
-        .zip(interior.par_chunks_mut(padded_width * HOLE_FILLING_ROWS))
+        .zip(next.depth[interior.clone()].par_chunks_mut(block_samples))
+        .zip(next.index[interior].par_chunks_mut(block_samples))
         .enumerate()
-        .map(|(block, (out_keys, out_depth))| {
+        .map(|(block, ((out_keys, out_depth), out_index))| {
             let mut changed = false;
             let mut replace = vec![0u8; width.next_multiple_of(8)];
             let mut choice = vec![0u8; width];
             let rows = out_keys
                 .chunks_mut(width.max(1))
-                .zip(out_depth.chunks_mut(padded_width));
-            for (row, (out_keys, out_depth)) in rows.enumerate() {
+                .zip(out_depth.chunks_mut(padded_width))
+                .zip(out_index.chunks_mut(padded_width));
+            for (row, ((out_keys, out_depth), out_index)) in rows.enumerate() {
                 let y = block * HOLE_FILLING_ROWS + row;
-                let above = &depth[y * padded_width..][..padded_width];
-                let centre = &depth[(y + 1) * padded_width..][..padded_width];
-                let below = &depth[(y + 2) * padded_width..][..padded_width];
+                let depth_rows = [
+                    &depth[y * padded_width..][..padded_width],
+                    &depth[(y + 1) * padded_width..][..padded_width],
+                    &depth[(y + 2) * padded_width..][..padded_width],
+                ];
+                let index_rows = [
+                    &index[y * padded_width..][..padded_width],
+                    &index[(y + 1) * padded_width..][..padded_width],
+                    &index[(y + 2) * padded_width..][..padded_width],
+                ];
                 decide_row(
-                    [above, centre, below],
+                    depth_rows,
+                    index_rows,
                     shrink,
                     &mut replace[..width],
                     &mut choice,
                 );
                 let row_keys = &keys[y * width..][..width];
                 out_keys.copy_from_slice(row_keys);
-                out_depth.copy_from_slice(centre);
+                out_depth.copy_from_slice(depth_rows[1]);
+                out_index.copy_from_slice(index_rows[1]);
                 // Eight decisions (0 or 1 each) per word: skip words with none, visit the rest
                 // bit by bit (a branch per pixel would be mispredicted on noisy input).
                 for (word_index, word) in replace.chunks_exact(8).enumerate() {
@@ -215,7 +251,7 @@ fn fill_holes_once(
                         let x = word_index * 8 + (word.trailing_zeros() / 8) as usize;
                         word &= word - 1;
                         let nearest = match NEIGHBOURS.get(choice[x] as usize) {
-                            // The only neighbour at the nearest depth, so the front-most one.
+                            // Every neighbour at the nearest depth holds this one point.
                             Some(&(dx, dy)) => {
                                 let (nx, ny) = (x as isize + dx, y as isize + dy);
                                 keys[ny as usize * width + nx as usize]
@@ -225,6 +261,7 @@ fn fill_holes_once(
                         changed |= nearest != row_keys[x];
                         out_keys[x] = nearest;
                         out_depth[x + 1] = raster::key_depth(nearest);
+                        out_index[x + 1] = raster::key_index(nearest);
                     }
                 }
             }
@@ -234,31 +271,65 @@ fn fill_holes_once(
 }
 
 /// `replace[x]` = 1 when pixel `x` of the centre row is a hole or a background point, else 0;
-/// `choice[x]` = the number (in [`NEIGHBOURS`]) of the one neighbour at the nearest depth, or
-/// 8 when several neighbours share it (or all are empty), which leaves the choice to the keys.
-/// The rows are padded by one +∞ on each side; `replace` and `choice` are the image width.
-fn decide_row(rows: [&[f32]; 3], shrink: f32, replace: &mut [u8], choice: &mut [u8]) {
+/// `choice[x]` = the number (in [`NEIGHBOURS`]) of the first neighbour at the nearest depth
+/// when every neighbour at that depth holds the same point (so the same key: the front-most
+/// one), or 8 when different points share the nearest depth or all neighbours are empty,
+/// which leaves the choice to the keys and confidences. Copies of one point are common after
+/// a first pass (a filled pixel repeats its neighbour), so comparing indices here spares
+/// most pixels that search. The rows are padded by one pixel on each side (+∞ depth,
+/// `NO_POINT` index); `replace` and `choice` are the image width.
+fn decide_row(
+    depth: [&[f32]; 3],
+    index: [&[u32]; 3],
+    shrink: f32,
+    replace: &mut [u8],
+    choice: &mut [u8],
+) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
-        unsafe { decide_row_avx2(rows, shrink, replace, choice) };
+        unsafe { decide_row_avx2(depth, index, shrink, replace, choice) };
         return;
     }
-    decide_row_body(rows, shrink, replace, choice);
+    decide_row_body(depth, index, shrink, replace, choice);
 }
 
 /// [`decide_row_body`] compiled for AVX2: eight lanes instead of four, the same operations
 /// and so the same decisions.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn decide_row_avx2(rows: [&[f32]; 3], shrink: f32, replace: &mut [u8], choice: &mut [u8]) {
-    decide_row_body(rows, shrink, replace, choice);
+fn decide_row_avx2(
+    depth: [&[f32]; 3],
+    index: [&[u32]; 3],
+    shrink: f32,
+    replace: &mut [u8],
+    choice: &mut [u8],
+) {
+    decide_row_body(depth, index, shrink, replace, choice);
 }
 
 #[inline(always)]
-fn decide_row_body(rows: [&[f32]; 3], shrink: f32, replace: &mut [u8], choice: &mut [u8]) {
+fn decide_row_body(
+    depth: [&[f32]; 3],
+    index: [&[u32]; 3],
+    shrink: f32,
+    replace: &mut [u8],
+    choice: &mut [u8],
+) {
     let width = replace.len();
-    let [above, centre, below] = rows;
+    let [above, centre, below] = depth;
+    let [index_above, index_centre, index_below] = index;
+    let (ia, ib, ic) = (
+        &index_above[..width],
+        &index_above[1..=width],
+        &index_above[2..width + 2],
+    );
+    let (id, ie) = (&index_centre[..width], &index_centre[2..width + 2]);
+    let (i_f, ig, ih) = (
+        &index_below[..width],
+        &index_below[1..=width],
+        &index_below[2..width + 2],
+    );
     let (a, b, c) = (&above[..width], &above[1..=width], &above[2..width + 2]);
     let (d, m, e) = (&centre[..width], &centre[1..=width], &centre[2..width + 2]);
     let (f, g, h) = (&below[..width], &below[1..=width], &below[2..width + 2]);
@@ -284,15 +355,23 @@ fn decide_row_body(rows: [&[f32]; 3], shrink: f32, replace: &mut [u8], choice: &
         replace[x] = (max(sides, corners) < m[x] * shrink) as u8;
         let nearest = min(min(top, bottom), min(d[x], e[x]));
         let neighbours = [a[x], b[x], c[x], d[x], e[x], f[x], g[x], h[x]];
-        let mut at_nearest = 0u8;
-        let mut first = 8u8;
-        for (i, &z) in neighbours.iter().enumerate().rev() {
-            let here = z == nearest;
-            at_nearest += here as u8;
+        let indices = [ia[x], ib[x], ic[x], id[x], ie[x], i_f[x], ig[x], ih[x]];
+        let (mut first, mut first_index) = (8u8, NO_POINT);
+        for i in (0..8).rev() {
+            let here = neighbours[i] == nearest;
             first = if here { i as u8 } else { first };
+            first_index = if here { indices[i] } else { first_index };
         }
-        // An empty neighbourhood has eight neighbours "at" +∞.
-        choice[x] = if at_nearest == 1 { first } else { 8 };
+        let mut one_point = true;
+        for i in 0..8 {
+            one_point &= (neighbours[i] != nearest) | (indices[i] == first_index);
+        }
+        // An empty neighbourhood has eight neighbours "at" +∞, all `NO_POINT`.
+        choice[x] = if one_point & (nearest < f32::INFINITY) {
+            first
+        } else {
+            8
+        };
     }
 }
 
@@ -402,20 +481,24 @@ mod tests {
                     .collect();
                 for ratio in [0.0, 0.1, 0.25, 1.0] {
                     let shrink = 1.0 / (1.0 + ratio);
-                    let mut depth = Vec::new();
-                    padded_depths(&keys, width, height, &mut depth);
+                    let (mut depth, mut index) = (Vec::new(), Vec::new());
+                    padded_planes(&keys, width, height, &mut depth, &mut index);
                     let mut next = vec![7; keys.len()];
                     // Stale values where a pass must overwrite them.
-                    let mut next_depth = vec![-1.0; (width + 2) * (height + 2)];
-                    resize_with_infinite_border(&mut next_depth, width, height);
+                    let padded = (width + 2) * (height + 2);
+                    let (mut next_depth, mut next_index) = (vec![-1.0; padded], vec![3; padded]);
+                    resize_with_border(&mut next_depth, width, height, f32::INFINITY);
+                    resize_with_border(&mut next_index, width, height, NO_POINT);
                     let changed = fill_holes_once(
                         Plane {
                             keys: &keys,
                             depth: &depth,
+                            index: &index,
                         },
                         PlaneMut {
                             keys: &mut next,
                             depth: &mut next_depth,
+                            index: &mut next_index,
                         },
                         width,
                         height,
@@ -426,8 +509,14 @@ mod tests {
                         fill_holes_reference(&keys, width, height, ratio, &confidences);
                     assert_eq!(next, expected, "{width}x{height} ratio {ratio}");
                     assert_eq!(changed, expected_changed);
-                    let mut expected_depth = Vec::new();
-                    padded_depths(&expected, width, height, &mut expected_depth);
+                    let (mut expected_depth, mut expected_index) = (Vec::new(), Vec::new());
+                    padded_planes(
+                        &expected,
+                        width,
+                        height,
+                        &mut expected_depth,
+                        &mut expected_index,
+                    );
                     assert_eq!(
                         next_depth.iter().map(|z| z.to_bits()).collect::<Vec<_>>(),
                         expected_depth
@@ -435,6 +524,7 @@ mod tests {
                             .map(|z| z.to_bits())
                             .collect::<Vec<_>>()
                     );
+                    assert_eq!(next_index, expected_index);
                     if ratio == 0.1 {
                         keys = next;
                     }
@@ -446,37 +536,48 @@ mod tests {
     #[test]
     fn every_code_path_of_the_decision_rows_agrees() {
         // The test above runs the path this CPU picks (AVX2 on CI); this one holds the
-        // baseline build to the same decisions. Coarse depths and empty (+inf) pixels make
-        // exact ties; 203 is not a multiple of any vector width.
+        // baseline build to the same decisions. Coarse depths, few point indices and empty
+        // (+inf) pixels make exact ties of both kinds; 203 is not a multiple of any vector
+        // width.
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         let width = 203;
-        let row = |rng: &mut rand_chacha::ChaCha8Rng| -> Vec<f32> {
+        let row = |rng: &mut rand_chacha::ChaCha8Rng| -> (Vec<f32>, Vec<u32>) {
             (0..width + 2)
                 .map(|_| {
                     if rng.gen_bool(0.3) {
-                        f32::INFINITY
+                        (f32::INFINITY, NO_POINT)
                     } else {
-                        1.0 + rng.gen_range(0..6) as f32 * 0.5
+                        (1.0 + rng.gen_range(0..6) as f32 * 0.5, rng.gen_range(0..3))
                     }
                 })
-                .collect()
+                .unzip()
         };
-        let mut replaced = 0;
+        let (mut replaced, mut by_one_point, mut by_keys) = (0, 0, 0);
         for shrink in [1.0, 1.0 / 1.1, 0.5] {
             let rows = [row(&mut rng), row(&mut rng), row(&mut rng)];
-            let rows = [&rows[0][..], &rows[1][..], &rows[2][..]];
+            let depth = [&rows[0].0[..], &rows[1].0[..], &rows[2].0[..]];
+            let index = [&rows[0].1[..], &rows[1].1[..], &rows[2].1[..]];
             let (mut replace, mut choice) = (vec![9; width], vec![9; width]);
-            decide_row(rows, shrink, &mut replace, &mut choice);
+            decide_row(depth, index, shrink, &mut replace, &mut choice);
             let (mut baseline_replace, mut baseline_choice) = (vec![9; width], vec![9; width]);
-            decide_row_body(rows, shrink, &mut baseline_replace, &mut baseline_choice);
+            decide_row_body(
+                depth,
+                index,
+                shrink,
+                &mut baseline_replace,
+                &mut baseline_choice,
+            );
             assert_eq!(replace, baseline_replace, "shrink {shrink}");
             assert_eq!(choice, baseline_choice, "shrink {shrink}");
             replaced += replace.iter().filter(|&&r| r == 1).count();
+            by_one_point += choice.iter().filter(|&&c| c < 8).count();
+            by_keys += choice.iter().filter(|&&c| c == 8).count();
         }
         assert!(
-            replaced > 20,
-            "the rows must hold holes or background: {replaced}"
+            replaced > 20 && by_one_point > 20 && by_keys > 20,
+            "the rows must hold holes or background ({replaced}) and both kinds of choice \
+             ({by_one_point}, {by_keys})"
         );
     }
 }

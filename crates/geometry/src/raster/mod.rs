@@ -229,6 +229,10 @@ pub(crate) struct Scratch {
     pub depth: Vec<f32>,
     /// The depths of `next`, laid out like `depth`.
     pub next_depth: Vec<f32>,
+    /// The point indices of `keys`, laid out like `depth` (`NO_POINT` at empty pixels).
+    pub index: Vec<u32>,
+    /// The point indices of `next`.
+    pub next_index: Vec<u32>,
 }
 
 /// Scratch sets kept for reuse (one per concurrent render; more are freed).
