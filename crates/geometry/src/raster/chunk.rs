@@ -44,6 +44,9 @@ pub(super) struct ChunkRule<'a> {
     pub(super) bands: Bands,
     /// Per-point confidences of the chunk and the culling threshold, when culling applies.
     pub(super) confidence: Option<(&'a [f32], f32)>,
+    /// Whether `u`, `v` and `pixel` are wanted (the association keeps them per point; the
+    /// renderer only needs the entries).
+    pub(super) keep_coordinates: bool,
 }
 
 /// Projects one chunk of at most [`BIN_CHUNK`] points into `out`; `first_local` is the
@@ -75,8 +78,8 @@ fn project_chunk_avx2(
     project_chunk_any(rule, points, first_local, out);
 }
 
-/// Picks the loop with or without confidence culling (a test inside the loop would keep it
-/// from vectorising).
+/// Picks the loop with or without confidence culling and coordinates (a test inside the
+/// loop would keep it from vectorising).
 #[inline(always)]
 fn project_chunk_any(
     rule: ChunkRule<'_>,
@@ -84,22 +87,22 @@ fn project_chunk_any(
     first_local: u32,
     out: &mut ChunkProjection,
 ) {
-    match rule.confidence {
-        Some((confidences, minimum)) => {
-            project_chunk_body::<true>(rule, points, confidences, minimum, first_local, out)
-        }
-        None => project_chunk_body::<false>(rule, points, &[], 0.0, first_local, out),
+    // Direct calls, not a function pointer: each must inline into the caller, whose target
+    // features (AVX2 or not) it then compiles with.
+    match (rule.confidence.is_some(), rule.keep_coordinates) {
+        (true, false) => project_chunk_body::<true, false>(rule, points, first_local, out),
+        (true, true) => project_chunk_body::<true, true>(rule, points, first_local, out),
+        (false, false) => project_chunk_body::<false, false>(rule, points, first_local, out),
+        (false, true) => project_chunk_body::<false, true>(rule, points, first_local, out),
     }
 }
 
 /// The projection loop: no branches, so that it vectorises and so that points culled at
 /// random (outside the view, low confidence) cost no mispredictions.
 #[inline(always)]
-fn project_chunk_body<const CULL_BY_CONFIDENCE: bool>(
+fn project_chunk_body<const CULL_BY_CONFIDENCE: bool, const KEEP_COORDINATES: bool>(
     rule: ChunkRule<'_>,
     points: &[[f32; 3]],
-    confidences: &[f32],
-    minimum: f32,
     first_local: u32,
     out: &mut ChunkProjection,
 ) {
@@ -115,10 +118,9 @@ fn project_chunk_body<const CULL_BY_CONFIDENCE: bool>(
     let band_pixels = bands.slots_per_band as u32;
     let discard = bands.count as u32;
     let (shift, local_bits) = (bands.shift, bands.local_bits);
-    let confidences = if CULL_BY_CONFIDENCE {
-        &confidences[..n]
-    } else {
-        confidences
+    let (confidences, minimum) = match rule.confidence {
+        Some((confidences, minimum)) if CULL_BY_CONFIDENCE => (&confidences[..n], minimum),
+        _ => (&[][..], 0.0),
     };
     let ChunkProjection {
         u: out_u,
@@ -156,10 +158,12 @@ fn project_chunk_body<const CULL_BY_CONFIDENCE: bool>(
         let pixel = row * row_pixels + column;
         let band = row >> shift;
         let slot = pixel - band * band_pixels;
-        out_u[j] = u;
-        out_v[j] = v;
+        if KEEP_COORDINATES {
+            out_u[j] = u;
+            out_v[j] = v;
+            out_pixel[j] = pixel;
+        }
         out_z[j] = z;
-        out_pixel[j] = pixel;
         out_slot[j] = slot << local_bits | (first_local + j as u32);
         out_target[j] = if in_range & kept & on_grid {
             band
@@ -214,6 +218,7 @@ mod tests {
                 projector: &projector,
                 bands,
                 confidence,
+                keep_coordinates: true,
             };
             let [picked, baseline] = both_paths(rule, &points);
             let bits = |values: &[f32]| values.iter().map(|v| v.to_bits()).collect::<Vec<_>>();

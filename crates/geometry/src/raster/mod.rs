@@ -352,7 +352,7 @@ pub(crate) fn rasterise(
                     group * group_len,
                     points,
                     confidence,
-                    |_, _| {},
+                    None::<fn(usize, Option<([f32; 3], u32)>)>,
                 );
             }),
         Some(records) => {
@@ -373,7 +373,7 @@ pub(crate) fn rasterise(
                         group * group_len,
                         points,
                         confidence,
-                        |i, hit| {
+                        Some(|i, hit: Option<([f32; 3], u32)>| {
                             let (point_uv, point_z, pixel) = match hit {
                                 Some(([u, v, depth], pixel)) => ([u, v], depth, pixel),
                                 None => ([f32::NAN; 2], f32::NAN, crate::association::NO_POINT),
@@ -381,7 +381,7 @@ pub(crate) fn rasterise(
                             uv[i] = point_uv;
                             z[i] = point_z;
                             fine_pixel[i] = pixel;
-                        },
+                        }),
                     );
                 })
         }
@@ -427,9 +427,9 @@ fn apply_bin(
     }
 }
 
-/// The one per-point loop (first pass). `record(local_index, hit)` sees every point: `hit`
-/// is the fine `(u, v, z)` (or `None` when culled by z) with the fine pixel index (`NO_POINT`
-/// off the grid or culled by confidence).
+/// The one per-point loop (first pass). When given, `record(local_index, hit)` sees every
+/// point: `hit` is the fine `(u, v, z)` (or `None` when culled by z) with the fine pixel index
+/// (`NO_POINT` off the grid or culled by confidence).
 ///
 /// Each chunk is projected without branches (see [`project_chunk`]); its entries are then
 /// appended to their bins, culled points to a discard bin that is emptied after each chunk.
@@ -441,9 +441,10 @@ fn bin_points(
     first: usize,
     points: &[[f32; 3]],
     confidence: Option<ConfidenceRule<'_>>,
-    mut record: impl FnMut(usize, Option<([f32; 3], u32)>),
+    mut record: Option<impl FnMut(usize, Option<([f32; 3], u32)>)>,
 ) {
     let discard = bands.count;
+    let keep_coordinates = record.is_some();
     let (z_near, z_far) = (projector.z_near, projector.z_far);
     let mut chunk_projection = ChunkProjection::new();
     let out = &mut *chunk_projection;
@@ -459,19 +460,22 @@ fn bin_points(
                     rule.minimum,
                 )
             }),
+            keep_coordinates,
         };
         project_chunk(rule, chunk, chunk_first as u32, out);
-        for j in 0..chunk.len() {
-            let z = out.z[j];
-            let hit = (z >= z_near && z <= z_far).then(|| {
-                let pixel = if out.target[j] as usize == discard {
-                    crate::association::NO_POINT
-                } else {
-                    out.pixel[j]
-                };
-                ([out.u[j], out.v[j], z], pixel)
-            });
-            record(chunk_first + j, hit);
+        if let Some(record) = record.as_mut() {
+            for j in 0..chunk.len() {
+                let z = out.z[j];
+                let hit = (z >= z_near && z <= z_far).then(|| {
+                    let pixel = if out.target[j] as usize == discard {
+                        crate::association::NO_POINT
+                    } else {
+                        out.pixel[j]
+                    };
+                    ([out.u[j], out.v[j], z], pixel)
+                });
+                record(chunk_first + j, hit);
+            }
         }
         let entries = out.z.iter().zip(&out.slot_and_local).zip(&out.target);
         for ((&z, &low), &target) in entries.take(chunk.len()) {
