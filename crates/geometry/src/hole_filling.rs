@@ -7,8 +7,14 @@ use crate::raster::{self, Scratch, EMPTY};
 use rayon::prelude::*;
 
 /// Runs `iterations` passes of hole filling on `scratch.keys` (`width × height`, the
-/// reduced Z-buffer), leaving the result there; stops early after a pass that changes
-/// nothing. `confidences` break ties of equal depth.
+/// reduced Z-buffer), leaving the result there; stops early once a pass changes nothing (a
+/// fixed point: every later pass would change nothing either). `confidences` break ties of
+/// equal depth.
+///
+/// Passes go [`PASSES_PER_SWEEP`] at a time: one parallel sweep over blocks of rows, each
+/// block running the passes on a window of its rows plus one halo row per remaining pass on
+/// either side (rows a neighbouring block computes too). The intermediate states then stay
+/// in the core's cache instead of travelling through whole-image planes.
 pub(crate) fn fill_holes(
     scratch: &mut Scratch,
     width: usize,
@@ -17,42 +23,247 @@ pub(crate) fn fill_holes(
     background_ratio: f32,
     confidences: &[f32],
 ) {
-    if iterations == 0 {
+    if iterations == 0 || width == 0 || height == 0 {
         return;
     }
-    let Scratch {
-        keys,
-        next,
-        depth,
-        next_depth,
-        index,
-        next_index,
-        ..
-    } = scratch;
+    let Scratch { keys, next, .. } = scratch;
     let shrink = 1.0 / (1.0 + background_ratio);
-    // Every pass overwrites all of `next` and the interior rows of the next planes.
-    raster::resize_uninitialised(next, keys.len());
-    padded_planes(keys, width, height, depth, index);
-    resize_with_border(next_depth, width, height, f32::INFINITY);
-    resize_with_border(next_index, width, height, NO_POINT);
-    for _ in 0..iterations {
-        let changed = fill_holes_once(
-            Plane { keys, depth, index },
-            PlaneMut {
-                keys: next,
-                depth: next_depth,
-                index: next_index,
-            },
+    let mut remaining = iterations;
+    while remaining > 0 {
+        let passes = remaining.min(PASSES_PER_SWEEP);
+        // Every sweep overwrites all of `next`.
+        raster::resize_uninitialised(next, keys.len());
+        let rule = Rule {
             width,
             height,
             shrink,
             confidences,
-        );
+        };
+        let last_pass_changed = sweep(keys, next, passes, rule);
         std::mem::swap(keys, next);
-        std::mem::swap(depth, next_depth);
-        std::mem::swap(index, next_index);
-        if !changed {
+        remaining -= passes;
+        if !last_pass_changed {
             break;
+        }
+    }
+}
+
+/// Passes run per sweep: each one more needs one more halo row on both sides of a block.
+const PASSES_PER_SWEEP: usize = 2;
+
+/// Output rows per task of a sweep: enough work to amortise a task and its halo rows, enough
+/// tasks to balance.
+const BLOCK_ROWS: usize = 16;
+
+/// What a pass needs besides the state.
+#[derive(Clone, Copy)]
+struct Rule<'a> {
+    width: usize,
+    height: usize,
+    /// `1 / (1 + background_ratio)`.
+    shrink: f32,
+    confidences: &'a [f32],
+}
+
+/// Runs `passes` passes from `keys` into `out`; returns whether the last one changed any
+/// pixel.
+fn sweep(keys: &[u64], out: &mut [u64], passes: usize, rule: Rule<'_>) -> bool {
+    let Rule { width, height, .. } = rule;
+    out.par_chunks_mut(width * BLOCK_ROWS)
+        .enumerate()
+        .map(|(block, out_keys)| {
+            let first = block * BLOCK_ROWS;
+            let end = (first + BLOCK_ROWS).min(height);
+            // The rows pass `p` (1-based) computes: the block widened by the passes after it.
+            let rows_of_pass = |p: usize| {
+                let halo = passes - p;
+                first.saturating_sub(halo)..(end + halo).min(height)
+            };
+            WINDOWS.with(|windows| {
+                let (state, next) = &mut *windows.borrow_mut();
+                state.load(keys, width, rows_of_pass(0));
+                for p in 1..passes {
+                    state.pass_into(next, rows_of_pass(p), rule);
+                    std::mem::swap(state, next);
+                }
+                state.last_pass(out_keys, first..end, rule)
+            })
+        })
+        .reduce(|| false, |a, b| a | b)
+}
+
+thread_local! {
+    /// The two windows of a sweep task, kept per thread between calls: allocating them per
+    /// task would fault in fresh pages every time.
+    static WINDOWS: std::cell::RefCell<(Window, Window)> = Default::default();
+}
+
+/// A band of image rows of the hole-filling state: their keys, and their depths and point
+/// indices padded by one pixel on every side (+∞ depth, `NO_POINT` index). A padding row is
+/// read only where the band's edge is the image's edge: the rows a pass computes have their
+/// neighbours inside the band or outside the image.
+#[derive(Default)]
+struct Window {
+    /// The image rows held.
+    rows: std::ops::Range<usize>,
+    keys: Vec<u64>,
+    depth: Vec<f32>,
+    index: Vec<u32>,
+}
+
+impl Window {
+    /// Sizes the window for `rows` of `width` pixels and writes its padding rows; the other
+    /// rows keep stale values for the caller to overwrite.
+    fn resize(&mut self, width: usize, rows: std::ops::Range<usize>) {
+        let (padded_width, count) = (width + 2, rows.len());
+        self.rows = rows;
+        self.keys.resize(count * width, EMPTY);
+        self.depth.resize((count + 2) * padded_width, f32::INFINITY);
+        self.index.resize((count + 2) * padded_width, NO_POINT);
+        let last = (count + 1) * padded_width;
+        self.depth[..padded_width].fill(f32::INFINITY);
+        self.depth[last..].fill(f32::INFINITY);
+        self.index[..padded_width].fill(NO_POINT);
+        self.index[last..].fill(NO_POINT);
+    }
+
+    /// Image rows `rows` of `keys`, with their depths and indices.
+    fn load(&mut self, keys: &[u64], width: usize, rows: std::ops::Range<usize>) {
+        let padded_width = width + 2;
+        self.resize(width, rows.clone());
+        self.keys
+            .copy_from_slice(&keys[rows.start * width..rows.end * width]);
+        let interior = padded_width..self.depth.len() - padded_width;
+        let planes = self.depth[interior.clone()]
+            .chunks_mut(padded_width)
+            .zip(self.index[interior].chunks_mut(padded_width))
+            .zip(self.keys.chunks(width));
+        for ((depth, index), keys) in planes {
+            depth[0] = f32::INFINITY;
+            depth[padded_width - 1] = f32::INFINITY;
+            index[0] = NO_POINT;
+            index[padded_width - 1] = NO_POINT;
+            for (depth, &k) in depth[1..=width].iter_mut().zip(keys) {
+                *depth = key_to_depth(k);
+            }
+            for (index, &k) in index[1..=width].iter_mut().zip(keys) {
+                *index = raster::key_index(k);
+            }
+        }
+    }
+
+    /// One pass over image rows `rows` (inside this window but for rows whose neighbours
+    /// are outside the image) into `next`.
+    fn pass_into(&self, next: &mut Window, rows: std::ops::Range<usize>, rule: Rule<'_>) {
+        let padded_width = rule.width + 2;
+        next.resize(rule.width, rows.clone());
+        let interior = padded_width..next.depth.len() - padded_width;
+        let outputs = next
+            .keys
+            .chunks_mut(rule.width)
+            .zip(next.depth[interior.clone()].chunks_mut(padded_width))
+            .zip(next.index[interior].chunks_mut(padded_width));
+        let mut scratch = RowScratch::new(rule.width);
+        for (y, ((keys, depth), index)) in rows.zip(outputs) {
+            self.pass_row(y, keys, Some((depth, index)), &mut scratch, rule);
+        }
+    }
+
+    /// The last pass of a sweep: image rows `rows` into `out` (keys only). Returns whether
+    /// any pixel changed.
+    fn last_pass(&self, out: &mut [u64], rows: std::ops::Range<usize>, rule: Rule<'_>) -> bool {
+        let mut scratch = RowScratch::new(rule.width);
+        let mut changed = false;
+        for (y, keys) in rows.zip(out.chunks_mut(rule.width)) {
+            changed |= self.pass_row(y, keys, None, &mut scratch, rule);
+        }
+        changed
+    }
+
+    /// One pass over image row `y`: its keys into `out_keys` and, when given, its padded
+    /// depth and index rows into `out_planes`. Returns whether any pixel changed.
+    ///
+    /// The decision is made on depths, +∞ for empty pixels and outside the image: a mask
+    /// "holds a counted neighbour" when its nearest depth is below `limit`, so a pixel is
+    /// replaced when the farthest of the eight masks' nearest depths is below `limit`. `limit`
+    /// is `z · shrink` for an occupied centre (only clearly nearer neighbours count) and +∞
+    /// for an empty one (`∞ · shrink = ∞`: any occupied neighbour counts). That is sixteen
+    /// minima, seven maxima and a comparison per pixel on f32 lanes, which vectorise; only the
+    /// replaced pixels then look for their front-most neighbour among the keys.
+    fn pass_row(
+        &self,
+        y: usize,
+        out_keys: &mut [u64],
+        out_planes: Option<(&mut [f32], &mut [u32])>,
+        scratch: &mut RowScratch,
+        rule: Rule<'_>,
+    ) -> bool {
+        let (width, padded_width) = (rule.width, rule.width + 2);
+        // Window row `local` is padded row `local + 1`; rows above and below are padded too.
+        let local = y - self.rows.start;
+        let depth_row = |r: usize| &self.depth[r * padded_width..][..padded_width];
+        let index_row = |r: usize| &self.index[r * padded_width..][..padded_width];
+        let depth_rows = [depth_row(local), depth_row(local + 1), depth_row(local + 2)];
+        let index_rows = [index_row(local), index_row(local + 1), index_row(local + 2)];
+        let RowScratch { replace, choice } = scratch;
+        decide_row(
+            depth_rows,
+            index_rows,
+            rule.shrink,
+            &mut replace[..width],
+            choice,
+        );
+        let keys = &self.keys;
+        let row_keys = &keys[local * width..][..width];
+        out_keys.copy_from_slice(row_keys);
+        let mut out_planes = out_planes.map(|(depth, index)| {
+            depth.copy_from_slice(depth_rows[1]);
+            index.copy_from_slice(index_rows[1]);
+            (depth, index)
+        });
+        let mut changed = false;
+        // Eight decisions (0 or 1 each) per word: skip words with none, visit the rest bit by
+        // bit (a branch per pixel would be mispredicted on noisy input).
+        for (word_index, word) in replace.chunks_exact(8).enumerate() {
+            let mut word = u64::from_le_bytes(word.try_into().expect("8 bytes"));
+            while word != 0 {
+                let x = word_index * 8 + (word.trailing_zeros() / 8) as usize;
+                word &= word - 1;
+                let nearest = match NEIGHBOURS.get(choice[x] as usize) {
+                    // Every neighbour at the nearest depth holds this one point.
+                    Some(&(dx, dy)) => {
+                        let (nx, ny) = (x as isize + dx, local as isize + dy);
+                        keys[ny as usize * width + nx as usize]
+                    }
+                    // Rows outside the window are outside the image here (see `Window`).
+                    None => {
+                        nearest_neighbour(keys, width, self.rows.len(), x, local, rule.confidences)
+                    }
+                };
+                changed |= nearest != row_keys[x];
+                out_keys[x] = nearest;
+                if let Some((depth, index)) = out_planes.as_mut() {
+                    depth[x + 1] = raster::key_depth(nearest);
+                    index[x + 1] = raster::key_index(nearest);
+                }
+            }
+        }
+        changed
+    }
+}
+
+/// Per-row decisions of [`decide_row`], reused across the rows of a task.
+struct RowScratch {
+    /// One byte per pixel, padded to whole words of eight.
+    replace: Vec<u8>,
+    choice: Vec<u8>,
+}
+
+impl RowScratch {
+    fn new(width: usize) -> Self {
+        Self {
+            replace: vec![0; width.next_multiple_of(8)],
+            choice: vec![0; width],
         }
     }
 }
@@ -96,51 +307,6 @@ fn neighbourhood(keys: &[u64], width: usize, height: usize, x: usize, y: usize) 
     })
 }
 
-/// Rows of hole filling per task: enough work to amortise a task, enough tasks to balance.
-const HOLE_FILLING_ROWS: usize = 16;
-
-/// Resizes `plane` to `(width + 2) × (height + 2)` values with `border` in the top and
-/// bottom rows; the other rows keep stale values (every pass overwrites them whole, padding
-/// included).
-fn resize_with_border<T: Copy>(plane: &mut Vec<T>, width: usize, height: usize, border: T) {
-    let padded_width = width + 2;
-    plane.resize(padded_width * (height + 2), border);
-    plane[..padded_width].fill(border);
-    plane[padded_width * (height + 1)..].fill(border);
-}
-
-/// Writes into `depth` and `index` the depths and point indices of the `width × height`
-/// keys, padded by one pixel on every side (+∞ and `NO_POINT` there and at empty pixels).
-fn padded_planes(
-    keys: &[u64],
-    width: usize,
-    height: usize,
-    depth: &mut Vec<f32>,
-    index: &mut Vec<u32>,
-) {
-    let padded_width = width + 2;
-    resize_with_border(depth, width, height, f32::INFINITY);
-    resize_with_border(index, width, height, NO_POINT);
-    let interior = padded_width..padded_width * (height + 1);
-    depth[interior.clone()]
-        .par_chunks_mut(padded_width)
-        .zip(index[interior].par_chunks_mut(padded_width))
-        .zip(keys.par_chunks(width.max(1)))
-        .with_min_len(HOLE_FILLING_ROWS)
-        .for_each(|((depth_row, index_row), keys)| {
-            depth_row[0] = f32::INFINITY;
-            depth_row[padded_width - 1] = f32::INFINITY;
-            index_row[0] = NO_POINT;
-            index_row[padded_width - 1] = NO_POINT;
-            for (depth, &k) in depth_row[1..=width].iter_mut().zip(keys) {
-                *depth = key_to_depth(k);
-            }
-            for (index, &k) in index_row[1..=width].iter_mut().zip(keys) {
-                *index = raster::key_index(k);
-            }
-        });
-}
-
 /// The depth of a key, +∞ for [`EMPTY`].
 #[inline]
 fn key_to_depth(k: u64) -> f32 {
@@ -168,106 +334,6 @@ fn max(a: f32, b: f32) -> f32 {
     } else {
         b
     }
-}
-
-/// The state of hole filling: `W×H` keys and their padded depths and point indices (see
-/// [`padded_planes`]).
-struct Plane<'a> {
-    keys: &'a [u64],
-    depth: &'a [f32],
-    index: &'a [u32],
-}
-
-/// The next state, laid out like [`Plane`]; the padding must already be +∞ and `NO_POINT`.
-struct PlaneMut<'a> {
-    keys: &'a mut [u64],
-    depth: &'a mut [f32],
-    index: &'a mut [u32],
-}
-
-/// One pass of hole filling and background removal from `state` into `next`. Returns
-/// whether any pixel changed.
-///
-/// The decision is made on depths, +∞ for empty pixels and outside the image: a mask "holds
-/// a counted neighbour" when its nearest depth is below `limit`, so a pixel is replaced when
-/// the farthest of the eight masks' nearest depths is below `limit`. `limit` is `z ·
-/// shrink` for an occupied centre (only clearly nearer neighbours count) and +∞ for an empty
-/// one (`∞ · shrink = ∞`: any occupied neighbour counts). That is sixteen minima, seven
-/// maxima and a comparison per pixel on f32 lanes, which vectorise; only the replaced pixels
-/// then look for their front-most neighbour among the keys (ties by the full order).
-fn fill_holes_once(
-    state: Plane<'_>,
-    next: PlaneMut<'_>,
-    width: usize,
-    height: usize,
-    shrink: f32,
-    confidences: &[f32],
-) -> bool {
-    let padded_width = width + 2;
-    let Plane { keys, depth, index } = state;
-    let interior = padded_width..padded_width * (height + 1);
-    let block_samples = padded_width * HOLE_FILLING_ROWS;
-    next.keys
-        .par_chunks_mut((width * HOLE_FILLING_ROWS).max(1))
-        .zip(next.depth[interior.clone()].par_chunks_mut(block_samples))
-        .zip(next.index[interior].par_chunks_mut(block_samples))
-        .enumerate()
-        .map(|(block, ((out_keys, out_depth), out_index))| {
-            let mut changed = false;
-            let mut replace = vec![0u8; width.next_multiple_of(8)];
-            let mut choice = vec![0u8; width];
-            let rows = out_keys
-                .chunks_mut(width.max(1))
-                .zip(out_depth.chunks_mut(padded_width))
-                .zip(out_index.chunks_mut(padded_width));
-            for (row, ((out_keys, out_depth), out_index)) in rows.enumerate() {
-                let y = block * HOLE_FILLING_ROWS + row;
-                let depth_rows = [
-                    &depth[y * padded_width..][..padded_width],
-                    &depth[(y + 1) * padded_width..][..padded_width],
-                    &depth[(y + 2) * padded_width..][..padded_width],
-                ];
-                let index_rows = [
-                    &index[y * padded_width..][..padded_width],
-                    &index[(y + 1) * padded_width..][..padded_width],
-                    &index[(y + 2) * padded_width..][..padded_width],
-                ];
-                decide_row(
-                    depth_rows,
-                    index_rows,
-                    shrink,
-                    &mut replace[..width],
-                    &mut choice,
-                );
-                let row_keys = &keys[y * width..][..width];
-                out_keys.copy_from_slice(row_keys);
-                out_depth.copy_from_slice(depth_rows[1]);
-                out_index.copy_from_slice(index_rows[1]);
-                // Eight decisions (0 or 1 each) per word: skip words with none, visit the rest
-                // bit by bit (a branch per pixel would be mispredicted on noisy input).
-                for (word_index, word) in replace.chunks_exact(8).enumerate() {
-                    let mut word = u64::from_le_bytes(word.try_into().expect("8 bytes"));
-                    while word != 0 {
-                        let x = word_index * 8 + (word.trailing_zeros() / 8) as usize;
-                        word &= word - 1;
-                        let nearest = match NEIGHBOURS.get(choice[x] as usize) {
-                            // Every neighbour at the nearest depth holds this one point.
-                            Some(&(dx, dy)) => {
-                                let (nx, ny) = (x as isize + dx, y as isize + dy);
-                                keys[ny as usize * width + nx as usize]
-                            }
-                            None => nearest_neighbour(keys, width, height, x, y, confidences),
-                        };
-                        changed |= nearest != row_keys[x];
-                        out_keys[x] = nearest;
-                        out_depth[x + 1] = raster::key_depth(nearest);
-                        out_index[x + 1] = raster::key_index(nearest);
-                    }
-                }
-            }
-            changed
-        })
-        .reduce(|| false, |a, b| a | b)
 }
 
 /// `replace[x]` = 1 when pixel `x` of the centre row is a hole or a background point, else 0;
@@ -466,10 +532,26 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let points = 200;
         let confidences: Vec<f32> = (0..points).map(|_| rng.gen_range(0..3) as f32).collect();
-        for (width, height) in [(1, 1), (1, 9), (9, 1), (2, 3), (13, 7), (40, 37), (64, 20)] {
+        // Heights around the block size and its halo rows: a last block of one row, of a
+        // whole block, a single block, a single row.
+        let sizes = [
+            (1, 1),
+            (1, 9),
+            (9, 1),
+            (2, 3),
+            (13, 7),
+            (40, 37),
+            (64, 20),
+            (7, 33),
+            (5, 48),
+            (11, 17),
+        ];
+        let mut passes_compared = 0;
+        for (width, height) in sizes {
             for empty_share in [0.05, 0.3, 0.7] {
-                // Coarse depths make exact ties; some ratios sit exactly on depth ratios.
-                let mut keys: Vec<u64> = (0..width * height)
+                // Coarse depths and few points make exact ties of both kinds (copies of one
+                // point, different points at one depth); some ratios sit on depth ratios.
+                let keys: Vec<u64> = (0..width * height)
                     .map(|_| {
                         if rng.gen_bool(empty_share) {
                             EMPTY
@@ -480,57 +562,31 @@ mod tests {
                     })
                     .collect();
                 for ratio in [0.0, 0.1, 0.25, 1.0] {
-                    let shrink = 1.0 / (1.0 + ratio);
-                    let (mut depth, mut index) = (Vec::new(), Vec::new());
-                    padded_planes(&keys, width, height, &mut depth, &mut index);
-                    let mut next = vec![7; keys.len()];
-                    // Stale values where a pass must overwrite them.
-                    let padded = (width + 2) * (height + 2);
-                    let (mut next_depth, mut next_index) = (vec![-1.0; padded], vec![3; padded]);
-                    resize_with_border(&mut next_depth, width, height, f32::INFINITY);
-                    resize_with_border(&mut next_index, width, height, NO_POINT);
-                    let changed = fill_holes_once(
-                        Plane {
-                            keys: &keys,
-                            depth: &depth,
-                            index: &index,
-                        },
-                        PlaneMut {
-                            keys: &mut next,
-                            depth: &mut next_depth,
-                            index: &mut next_index,
-                        },
-                        width,
-                        height,
-                        shrink,
-                        &confidences,
-                    );
-                    let (expected, expected_changed) =
-                        fill_holes_reference(&keys, width, height, ratio, &confidences);
-                    assert_eq!(next, expected, "{width}x{height} ratio {ratio}");
-                    assert_eq!(changed, expected_changed);
-                    let (mut expected_depth, mut expected_index) = (Vec::new(), Vec::new());
-                    padded_planes(
-                        &expected,
-                        width,
-                        height,
-                        &mut expected_depth,
-                        &mut expected_index,
-                    );
-                    assert_eq!(
-                        next_depth.iter().map(|z| z.to_bits()).collect::<Vec<_>>(),
-                        expected_depth
-                            .iter()
-                            .map(|z| z.to_bits())
-                            .collect::<Vec<_>>()
-                    );
-                    assert_eq!(next_index, expected_index);
-                    if ratio == 0.1 {
-                        keys = next;
+                    for iterations in 1..=5 {
+                        let mut scratch = Scratch::default();
+                        scratch.keys = keys.clone();
+                        // Stale values where a sweep must overwrite them.
+                        scratch.next = vec![7; keys.len()];
+                        fill_holes(&mut scratch, width, height, iterations, ratio, &confidences);
+                        let mut expected = keys.clone();
+                        for _ in 0..iterations {
+                            let (next, changed) =
+                                fill_holes_reference(&expected, width, height, ratio, &confidences);
+                            expected = next;
+                            passes_compared += 1;
+                            if !changed {
+                                break;
+                            }
+                        }
+                        assert!(
+                            scratch.keys == expected,
+                            "{width}x{height} ratio {ratio}, {iterations} passes"
+                        );
                     }
                 }
             }
         }
+        assert!(passes_compared > 1000, "{passes_compared}");
     }
 
     #[test]

@@ -224,15 +224,6 @@ pub(crate) struct Scratch {
     pub keys: Vec<u64>,
     /// The second buffer of hole filling.
     pub next: Vec<u64>,
-    /// Depths of `keys` for hole filling, padded by one pixel on every side (`(W+2)×(H+2)`,
-    /// +∞ outside the image and at empty pixels).
-    pub depth: Vec<f32>,
-    /// The depths of `next`, laid out like `depth`.
-    pub next_depth: Vec<f32>,
-    /// The point indices of `keys`, laid out like `depth` (`NO_POINT` at empty pixels).
-    pub index: Vec<u32>,
-    /// The point indices of `next`.
-    pub next_index: Vec<u32>,
 }
 
 /// Scratch sets kept for reuse (one per concurrent render; more are freed).
