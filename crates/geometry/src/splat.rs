@@ -32,10 +32,11 @@
 //!    and parallel); iterations stop early when one changes nothing.
 //!
 //! Cost (`tcod bench splat`, 1,000,000 uniformly random points into 512×512, s = 1, both
-//! threads of the project's 2-core machine): 5–6 ms per call. About 2 ms projecting and
-//! binning (vectorised, see `raster/chunk.rs`), 1 ms Z-buffering, 1.9 ms of hole filling
-//! (random depths make about half the pixels background points) and 1.3 ms gathering colours
-//! and confidences of random points (cache misses, and faulting in the fresh output pages).
+//! threads of the project's 2-core machine): 5–6 ms per call when the machine is quiet.
+//! About 2 ms projecting and binning (vectorised, see `raster/chunk.rs`), 1 ms Z-buffering,
+//! 1.6 ms of hole filling (random depths make about half the pixels background points) and
+//! 1.3 ms gathering colours and confidences of random points (cache misses). The host's
+//! other tenants can slow every figure by up to ~1.8×, the memory-bound stages most.
 //! Scratch memory is pooled between calls.
 
 use crate::association::NO_POINT;
