@@ -74,7 +74,8 @@ fn sweep(keys: &[u64], out: &mut [u64], passes: usize, rule: Rule<'_>) -> bool {
         .map(|(block, out_keys)| {
             let first = block * BLOCK_ROWS;
             let end = (first + BLOCK_ROWS).min(height);
-            // The rows pass `p` (1-based) computes: the block widened by the passes after it.
+            // The rows pass `p` computes (pass 0: the rows loaded), the block widened by one
+            // row on either side for every pass after it.
             let rows_of_pass = |p: usize| {
                 let halo = passes - p;
                 first.saturating_sub(halo)..(end + halo).min(height)
