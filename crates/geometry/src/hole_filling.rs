@@ -80,23 +80,32 @@ fn sweep(keys: &[u64], out: &mut [u64], passes: usize, rule: Rule<'_>) -> bool {
                 let halo = passes - p;
                 first.saturating_sub(halo)..(end + halo).min(height)
             };
-            WINDOWS.with(|windows| {
-                let (state, next) = &mut *windows.borrow_mut();
+            BUFFERS.with(|buffers| {
+                let SweepBuffers { state, next, rows } = &mut *buffers.borrow_mut();
+                rows.fit(width);
                 state.load(keys, width, rows_of_pass(0));
                 for p in 1..passes {
-                    state.pass_into(next, rows_of_pass(p), rule);
+                    state.pass_into(next, rows_of_pass(p), rows, rule);
                     std::mem::swap(state, next);
                 }
-                state.last_pass(out_keys, first..end, rule)
+                state.last_pass(out_keys, first..end, rows, rule)
             })
         })
         .reduce(|| false, |a, b| a | b)
 }
 
+/// The memory of a sweep task: two windows (the state and the next) and the row decisions.
+#[derive(Default)]
+struct SweepBuffers {
+    state: Window,
+    next: Window,
+    rows: RowScratch,
+}
+
 thread_local! {
-    /// The two windows of a sweep task, kept per thread between calls: allocating them per
-    /// task would fault in fresh pages every time.
-    static WINDOWS: std::cell::RefCell<(Window, Window)> = Default::default();
+    /// Kept per thread between calls: allocating the windows per task would fault in fresh
+    /// pages every time.
+    static BUFFERS: std::cell::RefCell<SweepBuffers> = Default::default();
 }
 
 /// A band of image rows of the hole-filling state: their keys, and their depths and point
@@ -155,7 +164,13 @@ impl Window {
 
     /// One pass over image rows `rows` (inside this window but for rows whose neighbours
     /// are outside the image) into `next`.
-    fn pass_into(&self, next: &mut Window, rows: std::ops::Range<usize>, rule: Rule<'_>) {
+    fn pass_into(
+        &self,
+        next: &mut Window,
+        rows: std::ops::Range<usize>,
+        scratch: &mut RowScratch,
+        rule: Rule<'_>,
+    ) {
         let padded_width = rule.width + 2;
         next.resize(rule.width, rows.clone());
         let interior = padded_width..next.depth.len() - padded_width;
@@ -164,19 +179,23 @@ impl Window {
             .chunks_mut(rule.width)
             .zip(next.depth[interior.clone()].chunks_mut(padded_width))
             .zip(next.index[interior].chunks_mut(padded_width));
-        let mut scratch = RowScratch::new(rule.width);
         for (y, ((keys, depth), index)) in rows.zip(outputs) {
-            self.pass_row(y, keys, Some((depth, index)), &mut scratch, rule);
+            self.pass_row(y, keys, Some((depth, index)), scratch, rule);
         }
     }
 
     /// The last pass of a sweep: image rows `rows` into `out` (keys only). Returns whether
     /// any pixel changed.
-    fn last_pass(&self, out: &mut [u64], rows: std::ops::Range<usize>, rule: Rule<'_>) -> bool {
-        let mut scratch = RowScratch::new(rule.width);
+    fn last_pass(
+        &self,
+        out: &mut [u64],
+        rows: std::ops::Range<usize>,
+        scratch: &mut RowScratch,
+        rule: Rule<'_>,
+    ) -> bool {
         let mut changed = false;
         for (y, keys) in rows.zip(out.chunks_mut(rule.width)) {
-            changed |= self.pass_row(y, keys, None, &mut scratch, rule);
+            changed |= self.pass_row(y, keys, None, scratch, rule);
         }
         changed
     }
@@ -253,7 +272,8 @@ impl Window {
     }
 }
 
-/// Per-row decisions of [`decide_row`], reused across the rows of a task.
+/// Per-row decisions of [`decide_row`], reused across rows, tasks and calls.
+#[derive(Default)]
 struct RowScratch {
     /// One byte per pixel, padded to whole words of eight.
     replace: Vec<u8>,
@@ -261,11 +281,12 @@ struct RowScratch {
 }
 
 impl RowScratch {
-    fn new(width: usize) -> Self {
-        Self {
-            replace: vec![0; width.next_multiple_of(8)],
-            choice: vec![0; width],
-        }
+    /// Sizes the buffers for rows of `width` pixels. The padding of `replace` past `width`
+    /// must read "keep": the bit scan visits whole words.
+    fn fit(&mut self, width: usize) {
+        self.replace.clear();
+        self.replace.resize(width.next_multiple_of(8), 0);
+        self.choice.resize(width, 0);
     }
 }
 
@@ -588,6 +609,19 @@ mod tests {
             }
         }
         assert!(passes_compared > 1000, "{passes_compared}");
+    }
+
+    #[test]
+    fn reused_row_decisions_keep_no_stale_replacements() {
+        // The buffers live per thread across calls: after rows of 16 pixels all replaced,
+        // rows of 5 must not see decisions past pixel 5 (the bit scan reads whole words).
+        let mut rows = RowScratch::default();
+        rows.fit(16);
+        rows.replace.fill(1);
+        rows.fit(5);
+        assert_eq!(rows.replace.len(), 8);
+        assert_eq!(rows.replace[5..], [0, 0, 0]);
+        assert_eq!(rows.choice.len(), 5);
     }
 
     #[test]

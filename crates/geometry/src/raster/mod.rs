@@ -200,9 +200,20 @@ pub(crate) struct ConfidenceRule<'a> {
 /// << 32 | band-local slot << local_bits | group-local point index` (see [`Bands`]). Less
 /// than the 12 bytes of three separate words: the bins are written once and read once, so
 /// this pass is bound by their memory traffic.
-#[derive(Default)]
 struct GroupBins {
     bands: Vec<Vec<u64>>,
+    /// The projections of the chunk being binned, kept with the bins so that a render
+    /// allocates nothing once the pool holds its scratch.
+    projection: Box<ChunkProjection>,
+}
+
+impl Default for GroupBins {
+    fn default() -> Self {
+        Self {
+            bands: Vec::new(),
+            projection: ChunkProjection::new(),
+        }
+    }
 }
 
 impl GroupBins {
@@ -437,9 +448,11 @@ fn bin_points(
     let discard = bands.count;
     let keep_coordinates = record.is_some();
     let (z_near, z_far) = (projector.z_near, projector.z_far);
-    let mut chunk_projection = ChunkProjection::new();
-    let out = &mut *chunk_projection;
-    let band_bins = &mut bins.bands[..];
+    let GroupBins {
+        bands: band_bins,
+        projection,
+    } = bins;
+    let (out, band_bins) = (&mut **projection, &mut band_bins[..]);
     for (chunk_index, chunk) in points.chunks(BIN_CHUNK).enumerate() {
         let chunk_first = chunk_index * BIN_CHUNK;
         let rule = ChunkRule {
