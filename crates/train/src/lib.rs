@@ -1,8 +1,12 @@
-//! Training of the temporal (Θ) and spatial (Φ) fusion networks: recipes, loops, checkpoints.
+//! Training of the temporal (Θ) and spatial (Φ) fusion networks: recipes, the training samples
+//! of SPEC §3 and their augmentation, the parallel loader, and the loops.
 //!
-//! This crate holds the training recipes of SPEC §3 as typed, validated configurations; the
-//! training loops build on them.
+//! Layering: [`samples`] and [`augment`] hold no burn types (they work on the geometry crate's
+//! images, like the online pipeline); [`loader`] turns samples into burn batches.
 
+pub mod augment;
+pub mod loader;
 pub mod recipe;
+pub mod samples;
 
 pub use recipe::{Recipe, RecipeError, Stage};

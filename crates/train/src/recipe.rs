@@ -7,6 +7,10 @@
 
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+use tcod_fusion::FusionConfig;
+
+use crate::augment::Augmentation;
+use crate::samples::{PhiInput, SampleSettings};
 
 /// Which network a recipe trains.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -58,24 +62,68 @@ impl Default for SpatialLossWeights {
     }
 }
 
-/// Data augmentation of supplement A4.
+/// Where the training and validation sequences come from (`[data]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct Augmentation {
-    /// Random hue, saturation, brightness and contrast of the RGB.
-    pub colour_jitter: bool,
-    /// Camera shot noise on the RGB.
-    pub shot_noise: bool,
-    /// Range of the random scale applied to every depth input of a sample.
-    pub depth_scale: [f64; 2],
+pub struct DataConfig {
+    /// Native sequence folders or glob patterns (`datasets/train/*`), relative to the working
+    /// directory. Each needs `gt/`.
+    pub sequences: Vec<String>,
+    /// Whole sequences held out for validation (never frames of a training sequence).
+    pub validation_sequences: Vec<String>,
+    /// Synthetic scenes rendered on the fly, in addition to (or instead of) `sequences`.
+    pub synthetic: Option<SyntheticData>,
+    /// What Φ trains on: `fused` (d_f of a trained Θ, the paper's) or `depth` (d_t).
+    pub phi_input: PhiInput,
+    /// Loader threads making samples ahead of the training step.
+    pub workers: usize,
+    /// Decoded frames kept per sequence (each serves up to 2·max_frame_offset samples).
+    pub cache_frames: usize,
 }
 
-impl Default for Augmentation {
+impl Default for DataConfig {
     fn default() -> Self {
         Self {
-            colour_jitter: true,
-            shot_noise: true,
-            depth_scale: [0.2, 2.0],
+            sequences: Vec::new(),
+            validation_sequences: Vec::new(),
+            synthetic: None,
+            phi_input: PhiInput::Fused,
+            workers: 2,
+            cache_frames: 32,
+        }
+    }
+}
+
+/// On-the-fly synthetic scenes of `tcod synth` (`[data.synthetic]`): new scenes from a seed,
+/// so a user can train without any data set on disk.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SyntheticData {
+    /// `train` (the default: a seed space disjoint from `eval`'s), `eval` or `quickstart`.
+    pub preset: String,
+    /// Training sequences.
+    pub sequences: usize,
+    /// Validation sequences: further scenes of the same preset, never trained on.
+    pub validation_sequences: usize,
+    pub frames: usize,
+    pub width: usize,
+    pub height: usize,
+    pub seed: u64,
+    /// The simulated depth estimator of `d_t`: `stereo` or `mono`.
+    pub estimator: String,
+}
+
+impl Default for SyntheticData {
+    fn default() -> Self {
+        Self {
+            preset: "train".into(),
+            sequences: 8,
+            validation_sequences: 1,
+            frames: 24,
+            width: 320,
+            height: 256,
+            seed: 0,
+            estimator: "stereo".into(),
         }
     }
 }
@@ -96,6 +144,16 @@ pub struct Recipe {
     /// Largest frame offset `k` of the reprojected prior (`k ∈ [−max, max] \ {0}`).
     #[serde(default = "default_max_frame_offset")]
     pub max_frame_offset: usize,
+    /// Smallest `|k|` (1: every offset but 0).
+    #[serde(default = "default_min_frame_offset")]
+    pub min_frame_offset: usize,
+    /// Seeds the samples (with the epoch and the sample index) and the initial weights.
+    #[serde(default)]
+    pub seed: u64,
+    /// VGG-16 weights for the perceptual loss (torchvision layout, `.pth` or `.safetensors`);
+    /// required when `temporal_loss.vgg > 0`.
+    #[serde(default)]
+    pub vgg_weights: Option<PathBuf>,
     /// Train and take the losses on inverse depth, as the paper does.
     #[serde(default = "default_true")]
     pub inverse_depth: bool,
@@ -105,10 +163,20 @@ pub struct Recipe {
     pub spatial_loss: SpatialLossWeights,
     #[serde(default)]
     pub augmentation: Augmentation,
+    #[serde(default)]
+    pub data: DataConfig,
+    /// The online pipeline's settings: the training prior is rendered with the very splat
+    /// settings the pipeline derives from them.
+    #[serde(default)]
+    pub fusion: FusionConfig,
 }
 
 fn default_max_frame_offset() -> usize {
     7
+}
+
+fn default_min_frame_offset() -> usize {
+    1
 }
 
 fn default_true() -> bool {
@@ -145,10 +213,15 @@ impl Recipe {
             crop: [500, 500],
             epochs: 5,
             max_frame_offset: 7,
+            min_frame_offset: 1,
+            seed: 0,
+            vgg_weights: None,
             inverse_depth: true,
             temporal_loss: TemporalLossWeights::default(),
             spatial_loss: SpatialLossWeights::default(),
             augmentation: Augmentation::default(),
+            data: DataConfig::default(),
+            fusion: FusionConfig::default(),
         }
     }
 
@@ -216,14 +289,105 @@ impl Recipe {
                 self.crop
             ));
         }
-        if self.max_frame_offset == 0 {
-            return Err("max_frame_offset must be at least 1".into());
-        }
-        let [low, high] = self.augmentation.depth_scale;
-        if !(low > 0.0 && low <= high && high.is_finite()) {
+        if self.max_frame_offset == 0 || self.min_frame_offset == 0 {
             return Err(format!(
-                "augmentation.depth_scale must be 0 < low ≤ high, got {:?}",
-                [low, high]
+                "min_frame_offset and max_frame_offset must be at least 1 (k = 0 has no prior), got {} and {}",
+                self.min_frame_offset, self.max_frame_offset
+            ));
+        }
+        if self.min_frame_offset > self.max_frame_offset {
+            return Err(format!(
+                "the frame offset range is empty: min_frame_offset = {} > max_frame_offset = {}",
+                self.min_frame_offset, self.max_frame_offset
+            ));
+        }
+        for (name, weight) in [
+            ("temporal_loss.l1", self.temporal_loss.l1),
+            ("temporal_loss.bce", self.temporal_loss.bce),
+            ("temporal_loss.gradient", self.temporal_loss.gradient),
+            ("temporal_loss.vgg", self.temporal_loss.vgg),
+            ("spatial_loss.lambda_s", self.spatial_loss.lambda_s),
+        ] {
+            if !(weight.is_finite() && weight >= 0.0) {
+                return Err(format!("{name} must be ≥ 0, got {weight}"));
+            }
+        }
+        self.augmentation.validate()?;
+        self.fusion.validate().map_err(|e| format!("fusion: {e}"))?;
+        if let Some(synthetic) = &self.data.synthetic {
+            synthetic.validate()?;
+        }
+        Ok(())
+    }
+}
+
+impl Recipe {
+    /// The sample settings of this recipe (`augment = false` keeps the crops but turns the
+    /// photometric, depth-scale and flip augmentations off).
+    pub fn sample_settings(&self, augment: bool) -> SampleSettings {
+        SampleSettings {
+            crop: Some(self.crop),
+            frame_offset: [self.min_frame_offset, self.max_frame_offset],
+            augment,
+            augmentation: self.augmentation.clone(),
+            seed: self.seed,
+            fusion: self.fusion.clone(),
+        }
+    }
+
+    /// The VGG-16 weights the perceptual loss needs: `None` when `temporal_loss.vgg` is 0, an
+    /// error saying how to provide them when it is above 0 and no file is named (checked before
+    /// any training step, since ImageNet weights cannot ship with tcod).
+    pub fn vgg_weights_needed(&self) -> Result<Option<&Path>, String> {
+        if self.temporal_loss.vgg == 0.0 {
+            return Ok(None);
+        }
+        match &self.vgg_weights {
+            Some(path) if path.is_file() => Ok(Some(path)),
+            Some(path) => Err(format!(
+                "vgg_weights = {:?}: no such file (torchvision's vgg16 `.pth`, or a safetensors \
+                 file with its `features.N.weight/bias` keys)",
+                path.display().to_string()
+            )),
+            None => Err(format!(
+                "temporal_loss.vgg = {} needs VGG-16 weights: set vgg_weights = \"path/to/vgg16.pth\" \
+                 (torchvision's ImageNet checkpoint, e.g. vgg16-397923af.pth) in the recipe, or set \
+                 temporal_loss.vgg = 0 to train without the perceptual loss",
+                self.temporal_loss.vgg
+            )),
+        }
+    }
+
+    /// The recipe as TOML with every default written out.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a recipe always serialises")
+    }
+}
+
+impl SyntheticData {
+    pub fn validate(&self) -> Result<(), String> {
+        if tcod_data::synth::generate::Preset::from_name(&self.preset).is_none() {
+            return Err(format!(
+                "data.synthetic.preset must be quickstart, train or eval, got {:?}",
+                self.preset
+            ));
+        }
+        if tcod_data::synth::estimator::Estimator::preset(&self.estimator).is_none() {
+            return Err(format!(
+                "data.synthetic.estimator must be stereo or mono, got {:?}",
+                self.estimator
+            ));
+        }
+        if self.frames < 2 {
+            return Err(format!(
+                "data.synthetic.frames must be at least 2, got {}",
+                self.frames
+            ));
+        }
+        if self.width < 16 || self.height < 16 {
+            return Err(format!(
+                "data.synthetic.width and height must be at least 16, got {}×{}",
+                self.width, self.height
             ));
         }
         Ok(())
@@ -257,6 +421,70 @@ mod tests {
             Recipe::load(&dir.join("spatial-finetune.toml")).unwrap(),
             Recipe::paper_fine_tune(Network::Spatial)
         );
+    }
+
+    #[test]
+    fn the_resolved_recipe_round_trips_through_toml_with_every_default_written() {
+        let mut recipe = Recipe::paper_temporal();
+        recipe.data.synthetic = Some(SyntheticData::default());
+        recipe.vgg_weights = Some(PathBuf::from("vgg16.pth"));
+        let text = recipe.to_toml();
+        for key in [
+            "min_frame_offset",
+            "[augmentation]",
+            "hue",
+            "[data]",
+            "[data.synthetic]",
+            "[fusion]",
+            "prior_supersampling",
+        ] {
+            assert!(text.contains(key), "{key} missing from:\n{text}");
+        }
+        let back: Recipe = toml::from_str(&text).unwrap();
+        assert_eq!(back, recipe);
+    }
+
+    #[test]
+    fn an_empty_offset_range_a_zero_crop_and_a_bad_synthetic_preset_name_their_field() {
+        let mut recipe = Recipe::paper_temporal();
+        recipe.min_frame_offset = 5;
+        recipe.max_frame_offset = 3;
+        assert!(recipe.validate().unwrap_err().contains("min_frame_offset"));
+        let mut recipe = Recipe::paper_temporal();
+        recipe.crop = [0, 500];
+        assert!(recipe.validate().unwrap_err().contains("crop"));
+        let mut recipe = Recipe::paper_temporal();
+        recipe.data.synthetic = Some(SyntheticData {
+            preset: "everything".into(),
+            ..SyntheticData::default()
+        });
+        assert!(recipe
+            .validate()
+            .unwrap_err()
+            .contains("data.synthetic.preset"));
+        let mut recipe = Recipe::paper_temporal();
+        recipe.augmentation.brightness = [1.5, 0.5];
+        assert!(recipe
+            .validate()
+            .unwrap_err()
+            .contains("augmentation.brightness"));
+    }
+
+    #[test]
+    fn a_vgg_weight_without_a_file_says_how_to_provide_one() {
+        let mut recipe = Recipe::paper_temporal();
+        let err = recipe.vgg_weights_needed().unwrap_err();
+        assert!(
+            err.contains("vgg_weights") && err.contains("temporal_loss.vgg = 0"),
+            "{err}"
+        );
+        recipe.vgg_weights = Some(PathBuf::from("/nonexistent/vgg16.pth"));
+        assert!(recipe
+            .vgg_weights_needed()
+            .unwrap_err()
+            .contains("/nonexistent/vgg16.pth"));
+        recipe.temporal_loss.vgg = 0.0;
+        assert_eq!(recipe.vgg_weights_needed(), Ok(None));
     }
 
     #[test]
