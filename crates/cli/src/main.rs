@@ -38,6 +38,8 @@ pub(crate) enum Command {
     Model(commands::model::ModelCommand),
     /// Run the online fusion over a sequence and write the fused depth.
     Infer(commands::infer::Args),
+    /// Write Θ training samples (reprojected prior, augmentation) as files to inspect.
+    Samples(commands::samples::Args),
     /// Package trained checkpoints into an inference bundle.
     Export(commands::export::Args),
     /// Measure the speed of the hot paths.
@@ -66,6 +68,7 @@ pub(crate) fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Model(command) => commands::model::run(command),
         Command::Infer(args) => commands::infer::run(args),
         Command::Export(args) => commands::export::run(args),
+        Command::Samples(args) => commands::samples::run(args),
         Command::Bench(command) => commands::bench::run(command),
     }
 }

@@ -7,4 +7,5 @@ pub mod eval;
 pub mod export;
 pub mod infer;
 pub mod model;
+pub mod samples;
 pub mod synth;

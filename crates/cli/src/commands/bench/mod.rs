@@ -4,6 +4,7 @@ use std::process::ExitCode;
 
 mod nets;
 mod pipeline;
+mod samples;
 mod splat;
 
 #[derive(clap::Subcommand)]
@@ -14,6 +15,8 @@ pub enum BenchCommand {
     Splat(splat::Args),
     /// Time per frame of the whole fusion pipeline (splat, Θ, Φ ×2, update) on a synthetic sequence.
     Pipeline(pipeline::Args),
+    /// Θ training samples per second through the parallel loader, and the splat's share.
+    Samples(samples::Args),
 }
 
 pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
@@ -21,5 +24,6 @@ pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Nets(args) => nets::run(args),
         BenchCommand::Splat(args) => splat::run(args),
         BenchCommand::Pipeline(args) => pipeline::run(args),
+        BenchCommand::Samples(args) => samples::run(args),
     }
 }

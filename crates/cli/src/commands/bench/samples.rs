@@ -1,0 +1,179 @@
+//! `tcod bench samples`: Θ training samples per second through the parallel loader, and where
+//! one sample's time goes (the splat's share beside it).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use tcod_data::synth::generate::{generate, Preset, SynthOptions};
+use tcod_data::synth::render::RenderSettings;
+use tcod_train::loader::{theta_loader, LoaderOptions};
+use tcod_train::samples::source::{NativeSource, SequenceSource};
+use tcod_train::samples::{SampleGenerator, SampleTimings};
+use tcod_train::Recipe;
+
+use crate::commands::model::parse_size;
+
+/// The stated target at 500×500 crops of 960×540 frames, with augmentation (issue 10).
+const TARGET_SAMPLES_PER_S: f64 = 50.0;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Crop size HxW.
+    #[arg(long, default_value = "500x500", value_parser = parse_size)]
+    size: (usize, usize),
+    /// Frame size HxW of the generated sequence (FlyingThings3D's is 540x960).
+    #[arg(long, default_value = "540x960", value_parser = parse_size)]
+    frame: (usize, usize),
+    /// Frames of the generated sequence.
+    #[arg(long, default_value_t = 12)]
+    frames: usize,
+    /// Time the loader on this native sequence (with gt/) instead of a generated one.
+    #[arg(long)]
+    sequence: Option<PathBuf>,
+    /// Samples drawn through the loader.
+    #[arg(long, default_value_t = 120)]
+    samples: usize,
+    /// Loader worker threads.
+    #[arg(long, default_value_t = 2)]
+    workers: usize,
+    /// Decoded frames cached per sequence. 0 (the default) decodes both frames of every
+    /// sample, as a shuffled epoch over a large data set mostly does.
+    #[arg(long, default_value_t = 0)]
+    cache_frames: usize,
+    /// Print the results as JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(args.samples >= 1, "--samples must be at least 1");
+    let (crop_height, crop_width) = args.size;
+    let scratch = tempfile::tempdir().context("cannot create a temporary folder")?;
+    let sequence_dir = match &args.sequence {
+        Some(dir) => dir.clone(),
+        None => {
+            let (height, width) = args.frame;
+            let options = SynthOptions {
+                sequences: 1,
+                frames: args.frames.max(2),
+                width,
+                height,
+                // One ray per pixel: the bench times the loader, not the renderer.
+                render: RenderSettings {
+                    samples_per_axis: 1,
+                    ..RenderSettings::default()
+                },
+                ..SynthOptions::from_preset(Preset::Train)
+            };
+            let progress = ProgressBar::new(options.frames as u64).with_style(
+                ProgressStyle::with_template("rendering the bench sequence {bar:30} {pos}/{len}")
+                    .expect("valid"),
+            );
+            let written = generate(&options, scratch.path(), &progress)?;
+            progress.finish_and_clear();
+            written
+                .into_iter()
+                .next()
+                .context("no sequence was written")?
+        }
+    };
+    let source: Arc<dyn SequenceSource> =
+        Arc::new(NativeSource::open(&sequence_dir, args.cache_frames)?);
+    let (frame_width, frame_height) = source.size();
+    let mut recipe = Recipe::paper_temporal();
+    recipe.crop = [crop_height, crop_width];
+    let generator = Arc::new(SampleGenerator::new(
+        vec![source],
+        recipe.sample_settings(true),
+    )?);
+
+    // Throughput through the loader, as training consumes it.
+    let options = LoaderOptions {
+        batch_size: 1,
+        workers: args.workers,
+        shuffle: Some(0),
+        inverse_depth: true,
+        device: tcod_nets::default_device(),
+    };
+    let started = Instant::now();
+    let mut drawn = 0usize;
+    let mut epoch = 0u64;
+    while drawn < args.samples {
+        let loader = theta_loader(generator.clone(), epoch, &options);
+        for batch in loader.iter() {
+            let batch = batch.map_err(|e| anyhow::anyhow!("{e}"))?;
+            drawn += batch.depth.dims()[0];
+            if drawn >= args.samples {
+                break;
+            }
+        }
+        epoch += 1;
+    }
+    let elapsed = started.elapsed();
+    let per_second = drawn as f64 / elapsed.as_secs_f64();
+
+    // One sample at a time on this thread: where its time goes.
+    let profiled = generator.len().min(24);
+    let mut sum = SampleTimings::default();
+    for index in 0..profiled {
+        let (_, t) = generator.theta_sample_timed(1000, index)?;
+        sum.load += t.load;
+        sum.backproject += t.backproject;
+        sum.splat += t.splat;
+        sum.augment += t.augment;
+    }
+    let ms = |d: Duration| d.as_secs_f64() * 1e3 / profiled as f64;
+    let total = ms(sum.total());
+    let splat_share = ms(sum.splat) / total;
+
+    if args.json {
+        let report = serde_json::json!({
+            "crop": [crop_height, crop_width],
+            "frame": [frame_height, frame_width],
+            "workers": args.workers,
+            "rayon_threads": rayon::current_num_threads(),
+            "cache_frames": args.cache_frames,
+            "samples": drawn,
+            "samples_per_s": per_second,
+            "target_samples_per_s": TARGET_SAMPLES_PER_S,
+            "per_sample_ms": {
+                "load": ms(sum.load),
+                "backproject": ms(sum.backproject),
+                "splat": ms(sum.splat),
+                "augment": ms(sum.augment),
+                "total": total,
+            },
+            "splat_share": splat_share,
+        });
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "Θ samples, {crop_height}×{crop_width} crops of {frame_height}×{frame_width} frames, \
+             augmentation on, {} loader workers, {} rayon threads, {} cached frames",
+            args.workers,
+            rayon::current_num_threads(),
+            args.cache_frames
+        );
+        println!(
+            "  through the loader: {per_second:.1} samples/s ({drawn} samples in {:.2} s; target ≥ {TARGET_SAMPLES_PER_S})",
+            elapsed.as_secs_f64()
+        );
+        println!("  one sample on one thread, mean of {profiled}: {total:.1} ms =");
+        println!("    load and decode two frames  {:6.1} ms", ms(sum.load));
+        println!(
+            "    back-project g_(t-k)        {:6.1} ms",
+            ms(sum.backproject)
+        );
+        println!(
+            "    splat into the crop         {:6.1} ms  ({:.0} % of the sample)",
+            ms(sum.splat),
+            100.0 * splat_share
+        );
+        println!("    crop, colour, noise, scale  {:6.1} ms", ms(sum.augment));
+    }
+    Ok(ExitCode::SUCCESS)
+}
