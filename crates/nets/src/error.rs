@@ -55,6 +55,22 @@ pub enum NetError {
         expected: Vec<usize>,
         found: Vec<usize>,
     },
+    /// A tensor a fixed, non-fusion model (the VGG-16 feature stack) needs is absent.
+    #[error("{}: the {model} tensor `{key}` is missing", path.display())]
+    ModelMissingKey {
+        path: PathBuf,
+        model: &'static str,
+        key: String,
+    },
+    /// A tensor of a fixed, non-fusion model with the wrong shape.
+    #[error("{}: tensor `{key}` has shape {found:?}, the {model} needs {expected:?}", path.display())]
+    ModelShapeMismatch {
+        path: PathBuf,
+        model: &'static str,
+        key: String,
+        expected: Vec<usize>,
+        found: Vec<usize>,
+    },
     /// A tensor whose element type cannot be a weight.
     #[error("{}: tensor `{key}` has element type {dtype}, expected a float type", path.display())]
     DType {

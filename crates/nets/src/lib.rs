@@ -1,7 +1,8 @@
 //! The temporal (Θ) and spatial (Φ) fusion networks of *Temporally Consistent Online Depth
 //! Estimation Using Point-Based Fusion* (CVPR 2023), exactly as the authors released them
 //! (SPEC §2), in burn 0.22; their weight I/O (release `.pt`, safetensors, burn records), model
-//! bundles and complexity figures.
+//! bundles and complexity figures; the training losses and the frozen VGG-16 perceptual
+//! feature stack (SPEC §3).
 
 pub mod bundle;
 pub mod complexity;
@@ -10,18 +11,23 @@ pub mod error;
 pub mod input;
 pub mod kind;
 pub mod layers;
+pub mod losses;
 pub mod spatial;
 pub mod temporal;
 pub mod unet;
+pub mod vgg;
 pub mod weights;
+mod zip_repair;
 
 pub use bundle::{BundleManifest, ModelBundle, NetEntry, WeightSource};
 pub use device::{compiled_devices, default_device, device_by_name};
 pub use error::NetError;
 pub use kind::NetKind;
 pub use layers::NormKind;
+pub use losses::TemporalLossTerms;
 pub use spatial::SpatialFusionNet;
 pub use temporal::TemporalFusionNet;
+pub use vgg::Vgg16Features;
 pub use weights::{AlphaConvention, Precision, SafetensorsOptions};
 
 /// The backend-erased device type (re-exported so callers need not name burn).

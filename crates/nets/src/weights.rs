@@ -476,7 +476,13 @@ fn strip_prefix(name: &str) -> String {
         .to_string()
 }
 
+/// A PyTorch checkpoint, through a repaired copy when the zip has the layout
+/// [`zip_repair`](crate::zip_repair) describes.
 fn read_pytorch(path: &Path) -> Result<Checkpoint, NetError> {
+    crate::zip_repair::read_or_repair(path, read_pytorch_as_is)
+}
+
+fn read_pytorch_as_is(path: &Path) -> Result<Checkpoint, NetError> {
     const FORMAT: &str = "PyTorch checkpoint";
     let reader = burn_store::pytorch_reader::PytorchReader::new(path)
         .map_err(|e| NetError::format(path, FORMAT, e))?;
