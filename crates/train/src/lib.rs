@@ -5,8 +5,13 @@
 //! images, like the online pipeline); [`loader`] turns samples into burn batches.
 
 pub mod augment;
+pub mod checkpoint;
 pub mod loader;
 pub mod recipe;
+pub mod run;
+pub mod run_log;
 pub mod samples;
+pub mod schedule;
+pub mod steps;
 
 pub use recipe::{Recipe, RecipeError, Stage};

@@ -141,6 +141,12 @@ pub struct Recipe {
     /// Random crops, `[height, width]`.
     pub crop: [usize; 2],
     pub epochs: usize,
+    /// A step budget instead of `epochs` (optimiser steps of `batch_size` samples).
+    #[serde(default)]
+    pub steps: Option<usize>,
+    /// Steps between checkpoints (and validations): burn-train's "epoch" is one such round.
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every: usize,
     /// Largest frame offset `k` of the reprojected prior (`k ∈ [−max, max] \ {0}`).
     #[serde(default = "default_max_frame_offset")]
     pub max_frame_offset: usize,
@@ -173,6 +179,10 @@ pub struct Recipe {
 
 fn default_max_frame_offset() -> usize {
     7
+}
+
+fn default_checkpoint_every() -> usize {
+    500
 }
 
 fn default_min_frame_offset() -> usize {
@@ -212,6 +222,8 @@ impl Recipe {
             batch_size: 18,
             crop: [500, 500],
             epochs: 5,
+            steps: None,
+            checkpoint_every: 500,
             max_frame_offset: 7,
             min_frame_offset: 1,
             seed: 0,
@@ -282,6 +294,9 @@ impl Recipe {
         }
         if self.batch_size == 0 || self.epochs == 0 {
             return Err("batch_size and epochs must be at least 1".into());
+        }
+        if self.steps == Some(0) || self.checkpoint_every == 0 {
+            return Err("steps and checkpoint_every must be at least 1".into());
         }
         if self.crop.iter().any(|&c| c < 16) {
             return Err(format!(

@@ -1,0 +1,514 @@
+//! One training run of Θ or Φ on burn-train, in a run folder:
+//!
+//! ```text
+//! RUN/config.toml      the resolved recipe, every default written out
+//! RUN/checkpoints/     model, optimiser and scheduler records of the last rounds (atomic writes)
+//! RUN/log.jsonl        one line per step and per validation (see `run_log`)
+//! RUN/final/           temporal.safetensors or spatial.safetensors: release key names, the
+//!                      paper's α convention in the metadata
+//! ```
+//!
+//! burn-train runs the loop (`SupervisedTraining` with its single-device strategy, the loss
+//! metric, its dashboard or plain progress lines, checkpoints through [`AtomicCheckpointer`]);
+//! its "epoch" is a round of `checkpoint_every` steps (see [`crate::schedule`]). `--resume`
+//! continues from the last complete round and reproduces the uninterrupted run's batches.
+//! Ctrl-C stops after the current step; the run resumes from its last round's checkpoint.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use burn::optim::decay::WeightDecayConfig;
+use burn::optim::AdamConfig;
+use burn::tensor::Device;
+use burn::train::checkpoint::KeepLastNCheckpoints;
+use burn::train::metric::LossMetric;
+use burn::train::{Interrupter, Learner, SupervisedTraining};
+use tcod_fusion::TemporalFusion;
+use tcod_nets::{NormKind, SafetensorsOptions, SpatialFusionNet, TemporalFusionNet, Vgg16Features};
+
+use crate::checkpoint::{complete_rounds, AtomicCheckpointer};
+use crate::loader::SampleBatcher;
+use crate::recipe::{Network, Recipe};
+use crate::run_log::RunLog;
+use crate::samples::phi::phi_sample;
+use crate::samples::sources::open_sources;
+use crate::samples::{PhiSample, SampleGenerator, ThetaSample};
+use crate::schedule::{EpochDataset, Fixed, RoundLoader, SampleSchedule, Scheduled};
+use crate::steps::{PhiLearner, ThetaLearner};
+
+/// The file of the trained weights in `RUN/final/`.
+pub fn final_weights(run: &Path, network: Network) -> PathBuf {
+    run.join("final").join(match network {
+        Network::Temporal => "temporal.safetensors",
+        Network::Spatial => "spatial.safetensors",
+    })
+}
+
+/// A weights file, or a run folder standing for its final weights.
+pub fn resolve_weights(path: &Path, network: Network) -> Result<PathBuf, TrainError> {
+    if path.is_dir() {
+        let weights = final_weights(path, network);
+        if !weights.is_file() {
+            return Err(TrainError::Setup(format!(
+                "{} is a folder without {}: not a finished run of this network",
+                path.display(),
+                weights.strip_prefix(path).unwrap_or(&weights).display()
+            )));
+        }
+        return Ok(weights);
+    }
+    if !path.is_file() {
+        return Err(TrainError::Setup(format!(
+            "{}: no such file",
+            path.display()
+        )));
+    }
+    Ok(path.to_owned())
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("{0}")]
+    Setup(String),
+    #[error(transparent)]
+    Samples(#[from] crate::samples::SampleError),
+    #[error(transparent)]
+    Net(#[from] tcod_nets::NetError),
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("training failed: {0}")]
+    Failed(String),
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
+    move |source| TrainError::Io {
+        path: path.to_owned(),
+        source,
+    }
+}
+
+/// What to train and where.
+pub struct TrainRequest {
+    pub recipe: Recipe,
+    pub out: PathBuf,
+    /// Initial weights (fine-tuning): a weights file or a run folder.
+    pub init: Option<PathBuf>,
+    pub resume: bool,
+    /// The device to train on (its autodiff version is used).
+    pub device: Device,
+    /// For Φ on d_f: the trained Θ (weights file or run folder).
+    pub temporal: Option<PathBuf>,
+}
+
+/// How a run went.
+#[derive(Debug, Clone)]
+pub struct TrainSummary {
+    pub steps: usize,
+    /// The losses of the steps run by this call, in order.
+    pub losses: Vec<f64>,
+    pub validation: Option<serde_json::Map<String, serde_json::Value>>,
+    pub final_weights: Option<PathBuf>,
+    pub interrupted: bool,
+    pub seconds: f64,
+    pub resumed_from_step: usize,
+}
+
+/// Steps per round and rounds of a recipe with `samples` samples per epoch.
+pub fn plan_rounds(recipe: &Recipe, samples: usize) -> (usize, usize) {
+    let total = recipe
+        .steps
+        .unwrap_or_else(|| (recipe.epochs * samples).div_ceil(recipe.batch_size).max(1));
+    let per_round = recipe.checkpoint_every.min(total).max(1);
+    (per_round, total.div_ceil(per_round))
+}
+
+/// Trains the recipe's network. Every check that can fail (recipe, data, VGG weights, run
+/// folder) runs before the first step.
+pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
+    let TrainRequest {
+        recipe,
+        out,
+        init,
+        resume,
+        device,
+        temporal,
+    } = request;
+    recipe.validate().map_err(TrainError::Setup)?;
+    let vgg_path = match recipe.network {
+        Network::Temporal => recipe.vgg_weights_needed().map_err(TrainError::Setup)?,
+        Network::Spatial => None,
+    };
+    let sources = open_sources(&recipe.data)?;
+    let training = Arc::new(SampleGenerator::new(
+        sources.training,
+        recipe.sample_settings(true),
+    )?);
+    let validation = if sources.validation.is_empty() {
+        None
+    } else {
+        Some(Arc::new(SampleGenerator::new(
+            sources.validation,
+            recipe.sample_settings(false),
+        )?))
+    };
+    let (per_round, rounds) = plan_rounds(&recipe, training.len());
+
+    // The run folder: a config that differs from this recipe is refused by key.
+    let checkpoints = out.join("checkpoints");
+    std::fs::create_dir_all(&checkpoints).map_err(io(&checkpoints))?;
+    let config_path = out.join("config.toml");
+    let resolved = recipe.to_toml();
+    let done_rounds = complete_rounds(&checkpoints);
+    if config_path.is_file() {
+        let existing = std::fs::read_to_string(&config_path).map_err(io(&config_path))?;
+        let differing = differing_keys(&existing, &resolved);
+        if !differing.is_empty() {
+            return Err(TrainError::Setup(format!(
+                "{} was made by a different recipe (differing keys: {}); use another --out",
+                out.display(),
+                differing.join(", ")
+            )));
+        }
+    }
+    if !done_rounds.is_empty() && !resume {
+        return Err(TrainError::Setup(format!(
+            "{} already holds checkpoints: pass --resume to continue it, or choose another --out",
+            out.display()
+        )));
+    }
+    std::fs::write(&config_path, &resolved).map_err(io(&config_path))?;
+    let last_round = if resume {
+        done_rounds.last().copied()
+    } else {
+        None
+    };
+    if last_round.is_some_and(|r| r >= rounds) && final_weights(&out, recipe.network).is_file() {
+        return Err(TrainError::Setup(format!(
+            "{} is finished ({} rounds of {per_round} steps); its weights are in {}",
+            out.display(),
+            rounds,
+            final_weights(&out, recipe.network).display()
+        )));
+    }
+    let first_step = last_round.unwrap_or(0) * per_round;
+    let log = Arc::new(
+        RunLog::open(
+            &out.join("log.jsonl"),
+            first_step,
+            recipe.learning_rate,
+            training.len(),
+            recipe.batch_size,
+        )
+        .map_err(io(&out.join("log.jsonl")))?,
+    );
+
+    device.seed(recipe.seed);
+    let train_device = device.clone().autodiff();
+    let started = Instant::now();
+    let interrupter = Interrupter::new();
+    {
+        let interrupter = interrupter.clone();
+        // Only one handler per process; a second run in the same process keeps the first.
+        let _ = ctrlc::set_handler(move || interrupter.stop(Some("Ctrl-C")));
+    }
+    let batcher = SampleBatcher {
+        inverse_depth: recipe.inverse_depth,
+    };
+    let schedule = SampleSchedule::new(training.len(), recipe.seed);
+    let batch = recipe.batch_size;
+    let valid_batches = validation
+        .as_ref()
+        .map(|v| v.len().div_ceil(batch))
+        .unwrap_or(0);
+
+    let result = match recipe.network {
+        Network::Temporal => {
+            let vgg = vgg_path
+                .map(|p| Vgg16Features::load(p, &train_device).map(Arc::new))
+                .transpose()?;
+            let net = match &init {
+                Some(path) => TemporalFusionNet::load(
+                    resolve_weights(path, Network::Temporal)?,
+                    &train_device,
+                )?,
+                None => TemporalFusionNet::new(NormKind::Layer, &train_device),
+            };
+            let model = ThetaLearner {
+                net,
+                weights: recipe.temporal_loss.clone(),
+                vgg,
+                log: Some(log.clone()),
+            };
+            let train_loader = RoundLoader::new(
+                Arc::new(Scheduled {
+                    schedule,
+                    dataset: ThetaSource(training.clone()),
+                }),
+                Arc::new(batcher),
+                batch,
+                per_round,
+                last_round.unwrap_or(0),
+                true,
+                train_device.clone(),
+            );
+            let valid_loader = RoundLoader::<ThetaSample, _>::new(
+                Arc::new(Fixed(crate::loader::ThetaDataset::new(
+                    validation.clone().unwrap_or_else(|| training.clone()),
+                    0,
+                ))),
+                Arc::new(batcher),
+                batch,
+                valid_batches,
+                0,
+                false,
+                device.clone(),
+            );
+            let trained = launch(
+                model,
+                &recipe,
+                &out,
+                rounds,
+                last_round,
+                &interrupter,
+                Arc::new(train_loader),
+                Arc::new(valid_loader),
+            )?;
+            finish(&trained.0.net, trained.1, &out, Network::Temporal)
+        }
+        Network::Spatial => {
+            let theta: Option<Arc<dyn TemporalFusion + Send + Sync>> = match recipe.data.phi_input {
+                crate::samples::PhiInput::Depth => None,
+                crate::samples::PhiInput::Fused => {
+                    let path = temporal.as_ref().ok_or_else(|| {
+                        TrainError::Setup(
+                            "training Φ on d_f needs the trained Θ: pass --temporal RUN_OR_FILE \
+                             (or set data.phi_input = \"depth\")"
+                                .into(),
+                        )
+                    })?;
+                    let net = TemporalFusionNet::load(
+                        resolve_weights(path, Network::Temporal)?,
+                        &device,
+                    )?;
+                    Some(Arc::new(net))
+                }
+            };
+            let net = match &init {
+                Some(path) => {
+                    SpatialFusionNet::load(resolve_weights(path, Network::Spatial)?, &train_device)?
+                }
+                None => {
+                    SpatialFusionNet::new(SpatialFusionNet::default_trained_norm(), &train_device)
+                }
+            };
+            let model = PhiLearner {
+                net,
+                lambda_s: recipe.spatial_loss.lambda_s,
+                log: Some(log.clone()),
+            };
+            let phi_source = |generator: Arc<SampleGenerator>| PhiSource {
+                generator,
+                input: recipe.data.phi_input,
+                theta: theta.clone(),
+                inverse_depth: recipe.inverse_depth,
+            };
+            let train_loader = RoundLoader::new(
+                Arc::new(Scheduled {
+                    schedule,
+                    dataset: phi_source(training.clone()),
+                }),
+                Arc::new(batcher),
+                batch,
+                per_round,
+                last_round.unwrap_or(0),
+                true,
+                train_device.clone(),
+            );
+            let valid_loader = RoundLoader::<PhiSample, _>::new(
+                Arc::new(Fixed(crate::loader::PhiDataset::new(
+                    validation.clone().unwrap_or_else(|| training.clone()),
+                    0,
+                    recipe.data.phi_input,
+                    theta.clone(),
+                    recipe.inverse_depth,
+                ))),
+                Arc::new(batcher),
+                batch,
+                valid_batches,
+                0,
+                false,
+                device.clone(),
+            );
+            let trained = launch(
+                model,
+                &recipe,
+                &out,
+                rounds,
+                last_round,
+                &interrupter,
+                Arc::new(train_loader),
+                Arc::new(valid_loader),
+            )?;
+            finish(&trained.0.net, trained.1, &out, Network::Spatial)
+        }
+    };
+    log.finish();
+    let (final_path, interrupted) = result?;
+    Ok(TrainSummary {
+        steps: log.steps(),
+        losses: log.losses(),
+        validation: log.last_validation(),
+        final_weights: final_path,
+        interrupted,
+        seconds: started.elapsed().as_secs_f64(),
+        resumed_from_step: first_step,
+    })
+}
+
+/// Θ samples as a schedule addresses them.
+struct ThetaSource(Arc<SampleGenerator>);
+
+impl EpochDataset<ThetaSample> for ThetaSource {
+    fn sample(
+        &self,
+        epoch: u64,
+        index: usize,
+    ) -> Result<ThetaSample, burn::data::dataset::DatasetError> {
+        self.0
+            .theta_sample(epoch, index)
+            .map_err(burn::data::dataset::DatasetError::new)
+    }
+}
+
+/// Φ samples as a schedule addresses them.
+struct PhiSource {
+    generator: Arc<SampleGenerator>,
+    input: crate::samples::PhiInput,
+    theta: Option<Arc<dyn TemporalFusion + Send + Sync>>,
+    inverse_depth: bool,
+}
+
+impl EpochDataset<PhiSample> for PhiSource {
+    fn sample(
+        &self,
+        epoch: u64,
+        index: usize,
+    ) -> Result<PhiSample, burn::data::dataset::DatasetError> {
+        let sample = self
+            .generator
+            .theta_sample(epoch, index)
+            .map_err(burn::data::dataset::DatasetError::new)?;
+        let theta = self.theta.as_deref().map(|t| t as &dyn TemporalFusion);
+        phi_sample(sample, self.input, theta, self.inverse_depth)
+            .map_err(burn::data::dataset::DatasetError::new)
+    }
+}
+
+type Trained<M> = (M, bool);
+
+#[allow(clippy::too_many_arguments)]
+fn launch<M>(
+    model: M,
+    recipe: &Recipe,
+    out: &Path,
+    rounds: usize,
+    last_round: Option<usize>,
+    interrupter: &Interrupter,
+    train_loader: Arc<dyn burn::data::dataloader::DataLoader<<M as burn::train::TrainStep>::Input>>,
+    valid_loader: Arc<
+        dyn burn::data::dataloader::DataLoader<<M as burn::train::InferenceStep>::Input>,
+    >,
+) -> Result<Trained<M>, TrainError>
+where
+    M: burn::train::LearnerModel,
+    <M as burn::train::TrainStep>::Output:
+        burn::train::metric::Adaptor<burn::train::metric::LossInput>,
+    <M as burn::train::InferenceStep>::Output:
+        burn::train::metric::Adaptor<burn::train::metric::LossInput>,
+{
+    let checkpoints = out.join("checkpoints");
+    let checkpointer =
+        |name: &str| AtomicCheckpointer::new(&checkpoints, name).map_err(io(&checkpoints));
+    let mut adam = AdamConfig::new().with_epsilon(1e-8);
+    if recipe.weight_decay > 0.0 {
+        adam = adam.with_weight_decay(Some(WeightDecayConfig::new(recipe.weight_decay as f32)));
+    }
+    let learner = Learner::new(model, adam.init(), recipe.learning_rate);
+    let mut training = SupervisedTraining::new(out, train_loader, valid_loader)
+        .metric_train_numeric(LossMetric::new())
+        .metric_valid_numeric(LossMetric::new())
+        .with_custom_checkpointers(
+            checkpointer("model")?,
+            checkpointer("optim")?,
+            checkpointer("scheduler")?,
+        )
+        .with_checkpointing_strategy(KeepLastNCheckpoints::new(2))
+        .with_interrupter(interrupter.clone())
+        .num_epochs(rounds);
+    if let Some(round) = last_round {
+        training = training.checkpoint(round);
+    }
+    let result = training.launch(learner);
+    if let Some(error) = result.error {
+        return Err(TrainError::Failed(error.to_string()));
+    }
+    Ok((result.model, result.interrupted.is_some()))
+}
+
+/// Writes the final weights of a completed run.
+fn finish<N: tcod_nets::weights::FusionNetWeights>(
+    net: &N,
+    interrupted: bool,
+    out: &Path,
+    network: Network,
+) -> Result<(Option<PathBuf>, bool), TrainError> {
+    if interrupted {
+        return Ok((None, true));
+    }
+    let path = final_weights(out, network);
+    let folder = path.parent().expect("final/ has a parent");
+    std::fs::create_dir_all(folder).map_err(io(folder))?;
+    tcod_nets::weights::save_safetensors(net, &path, SafetensorsOptions::default())?;
+    Ok((Some(path), false))
+}
+
+/// Dotted keys whose values differ between two TOML documents.
+pub fn differing_keys(a: &str, b: &str) -> Vec<String> {
+    fn flatten(prefix: &str, value: &toml::Value, out: &mut BTreeMap<String, String>) {
+        match value {
+            toml::Value::Table(table) => {
+                for (key, value) in table {
+                    let name = if prefix.is_empty() {
+                        key.clone()
+                    } else {
+                        format!("{prefix}.{key}")
+                    };
+                    flatten(&name, value, out);
+                }
+            }
+            other => {
+                out.insert(prefix.to_owned(), other.to_string());
+            }
+        }
+    }
+    let parse = |text: &str| {
+        let mut out = BTreeMap::new();
+        if let Ok(value) = text.parse::<toml::Value>() {
+            flatten("", &value, &mut out);
+        }
+        out
+    };
+    let (a, b) = (parse(a), parse(b));
+    a.keys()
+        .chain(b.keys())
+        .collect::<std::collections::BTreeSet<_>>()
+        .into_iter()
+        .filter(|k| a.get(*k) != b.get(*k))
+        .cloned()
+        .collect()
+}

@@ -1,0 +1,192 @@
+//! `log.jsonl` of a run: one JSON object per optimiser step (`step`, `epoch`, `loss`, each loss
+//! term, `lr`, `samples_per_s`) and one per validation (`val_loss`, `val_l1_fused`,
+//! `val_l1_depth`, `val_l1_prior`).
+//!
+//! burn-train's metric loggers write per-epoch files keyed by its own metric names; the run's
+//! contract is this one line-per-step file, so the training steps report here directly (a
+//! side channel next to burn-train's dashboard and loggers, which see the loss as usual).
+
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use serde_json::{Map, Value};
+
+/// Shared by the training and validation steps of a run.
+pub struct RunLog {
+    path: PathBuf,
+    state: Mutex<LogState>,
+    learning_rate: f64,
+    samples_per_epoch: usize,
+    batch_size: usize,
+}
+
+impl std::fmt::Debug for RunLog {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RunLog").field("path", &self.path).finish()
+    }
+}
+
+struct LogState {
+    file: Option<BufWriter<File>>,
+    step: usize,
+    last_step_at: Option<Instant>,
+    validation: Validation,
+    /// The loss of every step logged by this process, in order (tests, the closing summary).
+    losses: Vec<f64>,
+    last_validation: Option<Map<String, Value>>,
+}
+
+#[derive(Default)]
+struct Validation {
+    weight: f64,
+    sums: Vec<(String, f64)>,
+}
+
+impl RunLog {
+    /// Appends to `path`; `first_step` is the number of steps already done (a resumed run).
+    /// Lines of steps after `first_step` (logged by a run that stopped before its next
+    /// checkpoint) are dropped, so the log never shows a step twice.
+    pub fn open(
+        path: &Path,
+        first_step: usize,
+        learning_rate: f64,
+        samples_per_epoch: usize,
+        batch_size: usize,
+    ) -> std::io::Result<Self> {
+        if path.exists() {
+            let kept: Vec<String> = std::fs::read_to_string(path)?
+                .lines()
+                .filter(|line| {
+                    serde_json::from_str::<Value>(line)
+                        .ok()
+                        .and_then(|v| v.get("step").and_then(Value::as_u64))
+                        .is_some_and(|step| (step as usize) <= first_step)
+                })
+                .map(str::to_owned)
+                .collect();
+            let mut text = kept.join("\n");
+            if !text.is_empty() {
+                text.push('\n');
+            }
+            std::fs::write(path, text)?;
+        }
+        let file = OpenOptions::new().create(true).append(true).open(path)?;
+        Ok(Self {
+            path: path.to_owned(),
+            state: Mutex::new(LogState {
+                file: Some(BufWriter::new(file)),
+                step: first_step,
+                last_step_at: None,
+                validation: Validation::default(),
+                losses: Vec::new(),
+                last_validation: None,
+            }),
+            learning_rate,
+            samples_per_epoch: samples_per_epoch.max(1),
+            batch_size,
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, LogState> {
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// One optimiser step: `terms` are `(name, value)` of the loss terms.
+    pub fn step(&self, loss: f64, terms: &[(&str, f64)], batch: usize) {
+        let mut state = self.lock();
+        flush_validation(&mut state);
+        state.step += 1;
+        let now = Instant::now();
+        let samples_per_s = state
+            .last_step_at
+            .map(|t| batch as f64 / (now - t).as_secs_f64().max(1e-9));
+        state.last_step_at = Some(now);
+        let epoch = (state.step - 1) * self.batch_size / self.samples_per_epoch;
+        let mut line = Map::new();
+        line.insert("step".into(), state.step.into());
+        line.insert("epoch".into(), epoch.into());
+        line.insert("loss".into(), number(loss));
+        for (name, value) in terms {
+            line.insert((*name).into(), number(*value));
+        }
+        line.insert("lr".into(), number(self.learning_rate));
+        line.insert(
+            "samples_per_s".into(),
+            samples_per_s.map(number).unwrap_or(Value::Null),
+        );
+        state.losses.push(loss);
+        write_line(&mut state, line);
+    }
+
+    /// One validation batch of `weight` samples.
+    pub fn validation(&self, values: &[(&str, f64)], weight: f64) {
+        let mut state = self.lock();
+        let validation = &mut state.validation;
+        if validation.sums.is_empty() {
+            validation.sums = values.iter().map(|(n, _)| (n.to_string(), 0.0)).collect();
+        }
+        for ((_, sum), (_, value)) in validation.sums.iter_mut().zip(values) {
+            *sum += value * weight;
+        }
+        validation.weight += weight;
+    }
+
+    /// Writes a pending validation and flushes the file.
+    pub fn finish(&self) {
+        let mut state = self.lock();
+        flush_validation(&mut state);
+        if let Some(file) = state.file.as_mut() {
+            let _ = file.flush();
+        }
+    }
+
+    /// Steps done so far (including those of the run this one resumed).
+    pub fn steps(&self) -> usize {
+        self.lock().step
+    }
+
+    /// The losses this process logged.
+    pub fn losses(&self) -> Vec<f64> {
+        self.lock().losses.clone()
+    }
+
+    /// The last validation line written.
+    pub fn last_validation(&self) -> Option<Map<String, Value>> {
+        self.lock().last_validation.clone()
+    }
+}
+
+fn number(value: f64) -> Value {
+    serde_json::Number::from_f64(value)
+        .map(Value::Number)
+        .unwrap_or(Value::Null)
+}
+
+fn flush_validation(state: &mut LogState) {
+    let validation = std::mem::take(&mut state.validation);
+    if validation.weight == 0.0 {
+        return;
+    }
+    let mut line = Map::new();
+    line.insert("step".into(), state.step.into());
+    for (name, sum) in validation.sums {
+        line.insert(name, number(sum / validation.weight));
+    }
+    state.last_validation = Some(line.clone());
+    write_line(state, line);
+}
+
+fn write_line(state: &mut LogState, line: Map<String, Value>) {
+    if let Some(file) = state.file.as_mut() {
+        let text = Value::Object(line).to_string();
+        // A full disk must not kill a run mid-step; the checkpoint is what matters.
+        let _ = writeln!(file, "{text}").and_then(|_| file.flush());
+    }
+}
