@@ -40,6 +40,9 @@ pub(crate) enum Command {
     Infer(commands::infer::Args),
     /// Write Θ training samples (reprojected prior, augmentation) as files to inspect.
     Samples(commands::samples::Args),
+    /// Train Θ or Φ from a recipe (burn-train: dashboard, checkpoints, resume).
+    #[command(subcommand)]
+    Train(commands::train::TrainCommand),
     /// Package trained checkpoints into an inference bundle.
     Export(commands::export::Args),
     /// Measure the speed of the hot paths.
@@ -69,6 +72,7 @@ pub(crate) fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Infer(args) => commands::infer::run(args),
         Command::Export(args) => commands::export::run(args),
         Command::Samples(args) => commands::samples::run(args),
+        Command::Train(command) => commands::train::run(command),
         Command::Bench(command) => commands::bench::run(command),
     }
 }

@@ -9,3 +9,4 @@ pub mod infer;
 pub mod model;
 pub mod samples;
 pub mod synth;
+pub mod train;
