@@ -13,17 +13,21 @@ use tcod_nets::{
     BundleManifest, Device, ModelBundle, NetEntry, NormKind, Precision, SpatialFusionNet,
     TemporalFusionNet, WeightSource,
 };
+use tcod_train::recipe::Network;
+use tcod_train::run::resolve_weights;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Θ checkpoint: a burn record or safetensors written by tcod training, or a release .pt.
+    /// Θ checkpoint: a `tcod train` run folder (its final weights), a burn record or
+    /// safetensors, or a release .pt.
     #[arg(
         long,
         required_unless_present = "random_init",
         conflicts_with = "random_init"
     )]
     temporal: Option<PathBuf>,
-    /// Φ checkpoint: a burn record or safetensors written by tcod training, or a release .pt.
+    /// Φ checkpoint: a `tcod train` run folder (its final weights), a burn record or
+    /// safetensors, or a release .pt.
     #[arg(
         long,
         required_unless_present = "random_init",
@@ -55,7 +59,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // Weights are only passed through; the CPU device is enough.
     let device = Device::flex();
     let (temporal, spatial, source) = match (&args.temporal, &args.spatial) {
-        (Some(temporal_path), Some(spatial_path)) => {
+        (Some(temporal_arg), Some(spatial_arg)) => {
+            // A run folder of `tcod train` stands for its final weights.
+            let temporal_path = &resolve_weights(temporal_arg, Network::Temporal)?;
+            let spatial_path = &resolve_weights(spatial_arg, Network::Spatial)?;
             let temporal = TemporalFusionNet::load(temporal_path, &device).with_context(|| {
                 format!(
                     "loading the temporal network from {}",

@@ -64,8 +64,16 @@ pub fn run(command: TrainCommand) -> anyhow::Result<ExitCode> {
         bail!(
             "{} is a recipe for the {} network; use `tcod train {}`",
             args.config.display(),
-            if network == Network::Temporal { "spatial" } else { "temporal" },
-            if network == Network::Temporal { "spatial" } else { "temporal" },
+            if network == Network::Temporal {
+                "spatial"
+            } else {
+                "temporal"
+            },
+            if network == Network::Temporal {
+                "spatial"
+            } else {
+                "temporal"
+            },
         );
     }
     if let Some(steps) = args.steps {
@@ -107,7 +115,12 @@ pub fn run(command: TrainCommand) -> anyhow::Result<ExitCode> {
         let fields: Vec<String> = validation
             .iter()
             .filter(|(k, _)| k.starts_with("val_"))
-            .map(|(k, v)| format!("{k} {}", v.as_f64().map_or("-".into(), |v| format!("{v:.5}"))))
+            .map(|(k, v)| {
+                format!(
+                    "{k} {}",
+                    v.as_f64().map_or("-".into(), |v| format!("{v:.5}"))
+                )
+            })
             .collect();
         println!("validation: {}", fields.join(", "));
     }
@@ -116,7 +129,11 @@ pub fn run(command: TrainCommand) -> anyhow::Result<ExitCode> {
         None => {
             println!(
                 "interrupted: continue with `tcod train {} --config {} --out {} --resume`",
-                if network == Network::Temporal { "temporal" } else { "spatial" },
+                if network == Network::Temporal {
+                    "temporal"
+                } else {
+                    "spatial"
+                },
                 args.config.display(),
                 out.display()
             );
