@@ -164,3 +164,108 @@ fn trained_run_folders_export_to_a_bundle() {
     assert!(!output.status.success());
     assert!(String::from_utf8_lossy(&output.stderr).contains("tcod train temporal"));
 }
+
+fn losses(log: &Path) -> Vec<(u64, f64)> {
+    std::fs::read_to_string(log)
+        .unwrap()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|v| v.get("loss").is_some())
+        .map(|v| (v["step"].as_u64().unwrap(), v["loss"].as_f64().unwrap()))
+        .collect()
+}
+
+/// Ctrl-C (SIGINT) stops after the current step with a checkpoint; `--resume` then gives the
+/// losses of the uninterrupted run.
+#[cfg(unix)]
+#[test]
+fn ctrl_c_checkpoints_and_resume_reproduces_the_uninterrupted_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let recipe = tiny_recipe(dir.path(), "temporal");
+    let text = std::fs::read_to_string(&recipe)
+        .unwrap()
+        .replace(
+            "steps = 2\ncheckpoint_every = 2",
+            "steps = 8\ncheckpoint_every = 8",
+        )
+        .replace("frames = 3", "frames = 5");
+    std::fs::write(&recipe, text).unwrap();
+    let whole = dir.path().join("whole");
+    run_ok(&[
+        "train",
+        "temporal",
+        "--config",
+        recipe.to_str().unwrap(),
+        "--out",
+        whole.to_str().unwrap(),
+    ]);
+    let expected = losses(&whole.join("log.jsonl"));
+    assert_eq!(expected.len(), 8);
+
+    let stopped = dir.path().join("stopped");
+    let mut child = std::process::Command::new(tcod_e2e::tcod_binary())
+        .args([
+            "train",
+            "temporal",
+            "--config",
+            recipe.to_str().unwrap(),
+            "--out",
+            stopped.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let log = stopped.join("log.jsonl");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(120);
+    while !(log.is_file() && losses(&log).len() >= 2) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no training step within 2 minutes"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let pid = child.id().to_string();
+    assert!(std::process::Command::new("kill")
+        .args(["-INT", &pid])
+        .status()
+        .unwrap()
+        .success());
+    let status = child.wait().unwrap();
+    assert_eq!(
+        status.code(),
+        Some(130),
+        "an interrupted run exits with 130"
+    );
+    let done = losses(&log).len();
+    assert!((2..8).contains(&done), "{done} steps before the stop");
+    let steps: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(stopped.join("checkpoints/steps-1.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        steps["steps"].as_u64(),
+        Some(done as u64),
+        "the checkpoint is at the stop"
+    );
+    assert!(!stopped.join("final").exists());
+
+    let text = run_ok(&[
+        "train",
+        "temporal",
+        "--config",
+        recipe.to_str().unwrap(),
+        "--out",
+        stopped.to_str().unwrap(),
+        "--resume",
+    ]);
+    assert!(text.contains(&format!("resumed at step {done}")), "{text}");
+    let resumed = losses(&log);
+    assert_eq!(resumed.len(), 8);
+    for ((step, a), (_, b)) in resumed.iter().zip(&expected) {
+        assert!(
+            (a - b).abs() <= 1e-6 * b.abs().max(1.0),
+            "step {step}: {a} vs {b}"
+        );
+    }
+}

@@ -6,10 +6,15 @@ use std::path::{Path, PathBuf};
 
 use burn::train::checkpoint::{Checkpoint, Checkpointer, CheckpointerError};
 
+use crate::schedule::StepCursor;
+
 /// `DIR/<name>-<round>.bpk`, written through `DIR/.<name>-<round>.bpk.partial`.
 pub struct AtomicCheckpointer {
     directory: PathBuf,
     name: String,
+    /// For the model's checkpointer: writes `steps-<round>.json` beside each record, the
+    /// steps done at that round's end (rounds cut short by a stop are shorter).
+    cursor: Option<StepCursor>,
 }
 
 impl AtomicCheckpointer {
@@ -18,7 +23,14 @@ impl AtomicCheckpointer {
         Ok(Self {
             directory: directory.to_owned(),
             name: name.to_owned(),
+            cursor: None,
         })
+    }
+
+    /// Also records the steps done with each checkpoint.
+    pub fn with_steps(mut self, cursor: StepCursor) -> Self {
+        self.cursor = Some(cursor);
+        self
     }
 
     pub fn path(&self, round: usize) -> PathBuf {
@@ -38,13 +50,26 @@ impl<R: Checkpoint> Checkpointer<R> for AtomicCheckpointer {
         std::fs::File::open(&partial)
             .and_then(|f| f.sync_all())
             .map_err(CheckpointerError::IOError)?;
-        std::fs::rename(&partial, self.path(round)).map_err(CheckpointerError::IOError)
+        std::fs::rename(&partial, self.path(round)).map_err(CheckpointerError::IOError)?;
+        if let Some(steps) = self.cursor.as_ref().and_then(|c| c.steps_at_end_of(round)) {
+            let path = steps_path(&self.directory, round);
+            let partial = self.directory.join(format!(".steps-{round}.json.partial"));
+            std::fs::write(&partial, format!("{{\"steps\": {steps}}}\n"))
+                .and_then(|_| std::fs::rename(&partial, &path))
+                .map_err(CheckpointerError::IOError)?;
+        }
+        Ok(())
     }
 
     fn delete(&self, round: usize) -> Result<(), CheckpointerError> {
-        let path = self.path(round);
-        if path.exists() {
-            std::fs::remove_file(path).map_err(CheckpointerError::IOError)?;
+        let mut paths = vec![self.path(round)];
+        if self.cursor.is_some() {
+            paths.push(steps_path(&self.directory, round));
+        }
+        for path in paths {
+            if path.exists() {
+                std::fs::remove_file(path).map_err(CheckpointerError::IOError)?;
+            }
         }
         Ok(())
     }
@@ -54,7 +79,19 @@ impl<R: Checkpoint> Checkpointer<R> for AtomicCheckpointer {
     }
 }
 
-/// The rounds of `directory` whose model, optimiser and scheduler records are all complete.
+fn steps_path(directory: &Path, round: usize) -> PathBuf {
+    directory.join(format!("steps-{round}.json"))
+}
+
+/// The steps done at the end of `round`, as its checkpoint recorded them.
+pub fn steps_of_round(directory: &Path, round: usize) -> Option<usize> {
+    let text = std::fs::read_to_string(steps_path(directory, round)).ok()?;
+    let value: serde_json::Value = serde_json::from_str(&text).ok()?;
+    value.get("steps")?.as_u64().map(|s| s as usize)
+}
+
+/// The rounds of `directory` whose model, optimiser and scheduler records and step count are
+/// all complete, in increasing order.
 pub fn complete_rounds(directory: &Path) -> Vec<usize> {
     let round_of = |prefix: &str| -> Vec<usize> {
         let Ok(entries) = std::fs::read_dir(directory) else {
@@ -76,6 +113,7 @@ pub fn complete_rounds(directory: &Path) -> Vec<usize> {
     let mut rounds: Vec<usize> = round_of("model-")
         .into_iter()
         .filter(|r| optim.contains(r) && scheduler.contains(r))
+        .filter(|&r| steps_of_round(directory, r).is_some())
         .collect();
     rounds.sort_unstable();
     rounds

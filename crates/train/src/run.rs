@@ -24,18 +24,19 @@ use burn::optim::AdamConfig;
 use burn::tensor::Device;
 use burn::train::checkpoint::KeepLastNCheckpoints;
 use burn::train::metric::LossMetric;
+use burn::train::renderer::default_renderer;
 use burn::train::{Interrupter, Learner, SupervisedTraining};
 use tcod_fusion::TemporalFusion;
 use tcod_nets::{NormKind, SafetensorsOptions, SpatialFusionNet, TemporalFusionNet, Vgg16Features};
 
-use crate::checkpoint::{complete_rounds, AtomicCheckpointer};
+use crate::checkpoint::{complete_rounds, steps_of_round, AtomicCheckpointer};
 use crate::loader::SampleBatcher;
 use crate::recipe::{Network, Recipe};
 use crate::run_log::RunLog;
 use crate::samples::phi::phi_sample;
 use crate::samples::sources::open_sources;
 use crate::samples::{PhiSample, SampleGenerator, ThetaSample};
-use crate::schedule::{EpochDataset, Fixed, RoundLoader, SampleSchedule, Scheduled};
+use crate::schedule::{EpochDataset, Fixed, RoundLoader, SampleSchedule, Scheduled, StepCursor};
 use crate::steps::{PhiLearner, ThetaLearner};
 
 /// The file of the trained weights in `RUN/final/`.
@@ -118,13 +119,12 @@ pub struct TrainSummary {
     pub resumed_from_step: usize,
 }
 
-/// Steps per round and rounds of a recipe with `samples` samples per epoch.
-pub fn plan_rounds(recipe: &Recipe, samples: usize) -> (usize, usize) {
+/// Total steps and steps per round of a recipe with `samples` samples per epoch.
+pub fn plan_steps(recipe: &Recipe, samples: usize) -> (usize, usize) {
     let total = recipe
         .steps
         .unwrap_or_else(|| (recipe.epochs * samples).div_ceil(recipe.batch_size).max(1));
-    let per_round = recipe.checkpoint_every.min(total).max(1);
-    (per_round, total.div_ceil(per_round))
+    (total, recipe.checkpoint_every.min(total).max(1))
 }
 
 /// Trains the recipe's network. Every check that can fail (recipe, data, VGG weights, run
@@ -156,7 +156,7 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
             recipe.sample_settings(false),
         )?))
     };
-    let (per_round, rounds) = plan_rounds(&recipe, training.len());
+    let (total_steps, per_round) = plan_steps(&recipe, training.len());
 
     // The run folder: a config that differs from this recipe is refused by key.
     let checkpoints = out.join("checkpoints");
@@ -187,15 +187,19 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
     } else {
         None
     };
-    if last_round.is_some_and(|r| r >= rounds) && final_weights(&out, recipe.network).is_file() {
+    let first_step = last_round
+        .and_then(|r| steps_of_round(&checkpoints, r))
+        .unwrap_or(0);
+    if first_step >= total_steps && final_weights(&out, recipe.network).is_file() {
         return Err(TrainError::Setup(format!(
-            "{} is finished ({} rounds of {per_round} steps); its weights are in {}",
+            "{} is finished ({total_steps} steps); its weights are in {}",
             out.display(),
-            rounds,
             final_weights(&out, recipe.network).display()
         )));
     }
-    let first_step = last_round.unwrap_or(0) * per_round;
+    // burn-train's epochs are rounds: those done, and enough for the remaining steps.
+    let rounds =
+        last_round.unwrap_or(0) + total_steps.saturating_sub(first_step).div_ceil(per_round);
     let log = Arc::new(
         RunLog::open(
             &out.join("log.jsonl"),
@@ -211,11 +215,10 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
     let train_device = device.clone().autodiff();
     let started = Instant::now();
     let interrupter = Interrupter::new();
-    {
-        let interrupter = interrupter.clone();
-        // Only one handler per process; a second run in the same process keeps the first.
-        let _ = ctrlc::set_handler(move || interrupter.stop(Some("Ctrl-C")));
-    }
+    let cursor = StepCursor::resuming(last_round.unwrap_or(0), first_step, interrupter.clone());
+    // The dashboard's quit key stops this interrupter; the watcher makes it a graceful stop.
+    let dashboard = Interrupter::new();
+    let stop_watch = StopWatch::start(cursor.clone(), dashboard.clone());
     let batcher = SampleBatcher {
         inverse_depth: recipe.inverse_depth,
     };
@@ -244,7 +247,7 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
                 vgg,
                 log: Some(log.clone()),
             };
-            let train_loader = RoundLoader::new(
+            let train_loader = RoundLoader::training(
                 Arc::new(Scheduled {
                     schedule,
                     dataset: ThetaSource(training.clone()),
@@ -252,11 +255,11 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
                 Arc::new(batcher),
                 batch,
                 per_round,
-                last_round.unwrap_or(0),
-                true,
+                total_steps,
+                cursor.clone(),
                 train_device.clone(),
             );
-            let valid_loader = RoundLoader::<ThetaSample, _>::new(
+            let valid_loader = RoundLoader::<ThetaSample, _>::fixed(
                 Arc::new(Fixed(crate::loader::ThetaDataset::new(
                     validation.clone().unwrap_or_else(|| training.clone()),
                     0,
@@ -264,8 +267,6 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
                 Arc::new(batcher),
                 batch,
                 valid_batches,
-                0,
-                false,
                 device.clone(),
             );
             let trained = launch(
@@ -275,6 +276,8 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
                 rounds,
                 last_round,
                 &interrupter,
+                &cursor,
+                &dashboard,
                 Arc::new(train_loader),
                 Arc::new(valid_loader),
             )?;
@@ -317,7 +320,7 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
                 theta: theta.clone(),
                 inverse_depth: recipe.inverse_depth,
             };
-            let train_loader = RoundLoader::new(
+            let train_loader = RoundLoader::training(
                 Arc::new(Scheduled {
                     schedule,
                     dataset: phi_source(training.clone()),
@@ -325,11 +328,11 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
                 Arc::new(batcher),
                 batch,
                 per_round,
-                last_round.unwrap_or(0),
-                true,
+                total_steps,
+                cursor.clone(),
                 train_device.clone(),
             );
-            let valid_loader = RoundLoader::<PhiSample, _>::new(
+            let valid_loader = RoundLoader::<PhiSample, _>::fixed(
                 Arc::new(Fixed(crate::loader::PhiDataset::new(
                     validation.clone().unwrap_or_else(|| training.clone()),
                     0,
@@ -340,8 +343,6 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
                 Arc::new(batcher),
                 batch,
                 valid_batches,
-                0,
-                false,
                 device.clone(),
             );
             let trained = launch(
@@ -351,12 +352,15 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
                 rounds,
                 last_round,
                 &interrupter,
+                &cursor,
+                &dashboard,
                 Arc::new(train_loader),
                 Arc::new(valid_loader),
             )?;
             finish(&trained.0.net, trained.1, &out, Network::Spatial)
         }
     };
+    stop_watch.finish();
     log.finish();
     let (final_path, interrupted) = result?;
     Ok(TrainSummary {
@@ -419,6 +423,8 @@ fn launch<M>(
     rounds: usize,
     last_round: Option<usize>,
     interrupter: &Interrupter,
+    cursor: &StepCursor,
+    dashboard: &Interrupter,
     train_loader: Arc<dyn burn::data::dataloader::DataLoader<<M as burn::train::TrainStep>::Input>>,
     valid_loader: Arc<
         dyn burn::data::dataloader::DataLoader<<M as burn::train::InferenceStep>::Input>,
@@ -442,8 +448,9 @@ where
     let mut training = SupervisedTraining::new(out, train_loader, valid_loader)
         .metric_train_numeric(LossMetric::new())
         .metric_valid_numeric(LossMetric::new())
+        .renderer(default_renderer(dashboard.clone(), last_round))
         .with_custom_checkpointers(
-            checkpointer("model")?,
+            checkpointer("model")?.with_steps(cursor.clone()),
             checkpointer("optim")?,
             checkpointer("scheduler")?,
         )
@@ -457,7 +464,57 @@ where
     if let Some(error) = result.error {
         return Err(TrainError::Failed(error.to_string()));
     }
-    Ok((result.model, result.interrupted.is_some()))
+    Ok((
+        result.model,
+        result.interrupted.is_some() || cursor.stop_requested(),
+    ))
+}
+
+/// Turns Ctrl-C and the dashboard's stop into a graceful stop of the run: the round in
+/// progress ends after its current step, is validated and checkpointed, and the run ends.
+struct StopWatch {
+    done: Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+static CTRL_C: std::sync::OnceLock<Arc<std::sync::atomic::AtomicBool>> = std::sync::OnceLock::new();
+
+impl StopWatch {
+    fn start(cursor: StepCursor, dashboard: Interrupter) -> Self {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        // One signal handler per process; it raises a flag that every run's watcher reads.
+        let ctrl_c = CTRL_C
+            .get_or_init(|| {
+                let flag = Arc::new(AtomicBool::new(false));
+                let raised = flag.clone();
+                let _ = ctrlc::set_handler(move || raised.store(true, Ordering::SeqCst));
+                flag
+            })
+            .clone();
+        ctrl_c.store(false, Ordering::SeqCst);
+        let done = Arc::new(AtomicBool::new(false));
+        let finished = done.clone();
+        let thread = std::thread::spawn(move || {
+            while !finished.load(Ordering::SeqCst) {
+                if ctrl_c.load(Ordering::SeqCst) || dashboard.should_stop() {
+                    cursor.request_stop();
+                    return;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+        });
+        Self {
+            done,
+            thread: Some(thread),
+        }
+    }
+
+    fn finish(mut self) {
+        self.done.store(true, std::sync::atomic::Ordering::SeqCst);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
 }
 
 /// Writes the final weights of a completed run.

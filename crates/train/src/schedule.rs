@@ -3,23 +3,26 @@
 //! A run is a sequence of optimiser steps; step `s` takes the samples at positions
 //! `s·B .. (s+1)·B` of the run's schedule, and position `p` is sample `perm_e[p mod N]` of data
 //! epoch `e = p / N` (a permutation drawn from `(seed, e)`). burn-train's "epoch" is a *round* of
-//! `steps_per_round` steps, after which it validates and checkpoints. Because a batch depends
-//! only on its step number, a run resumed from the checkpoint of round `r` sees exactly the
-//! batches an uninterrupted run would have seen.
+//! up to `steps_per_round` steps, after which it validates and checkpoints (with the number of
+//! steps done, see [`crate::checkpoint`]). Because a batch depends only on its step number, a
+//! run resumed from any checkpoint sees exactly the batches an uninterrupted run would have
+//! seen.
 //!
 //! [`RoundLoader`] implements burn's `DataLoader`: each call of `iter()` (one per burn-train
-//! epoch) yields the next round's batches. A background thread makes the batches ahead of the
+//! epoch) yields the next round's batches, from a [`StepCursor`] of the steps done. A background thread makes the batches ahead of the
 //! training step (the samples of a batch in parallel) and hands them over in order, so the
 //! networks do not wait on the splat and the order never depends on thread timing.
 
+use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use burn::data::dataloader::batcher::Batcher;
 use burn::data::dataloader::{DataLoader, DataLoaderIterator, Progress};
 use burn::data::dataset::{Dataset, DatasetError};
 use burn::tensor::Device;
+use burn::train::Interrupter;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -86,16 +89,74 @@ impl<I, D: Dataset<I>> PositionedDataset<I> for Fixed<D> {
     }
 }
 
-/// burn-train's loader: round after round of `batches_per_round` batches.
+/// Where a run stands: steps handed to the learner, and a request to stop gracefully.
+#[derive(Clone, Default)]
+pub struct StepCursor {
+    steps_done: Arc<AtomicUsize>,
+    stop: Arc<std::sync::atomic::AtomicBool>,
+    /// burn-train epochs (rounds) started, counting those of the run this one resumes.
+    rounds_started: Arc<AtomicUsize>,
+    /// Steps done at the end of each round: what its checkpoint records.
+    round_ends: Arc<Mutex<BTreeMap<usize, usize>>>,
+    /// burn-train's interrupter, stopped at the round after a graceful stop.
+    learner_stop: Option<Interrupter>,
+}
+
+impl std::fmt::Debug for StepCursor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("StepCursor")
+            .field("steps_done", &self.steps_done())
+            .field("stop", &self.stop_requested())
+            .finish()
+    }
+}
+
+impl StepCursor {
+    /// A run that resumes after `rounds` rounds and `steps_done` steps.
+    pub fn resuming(rounds: usize, steps_done: usize, learner_stop: Interrupter) -> Self {
+        Self {
+            steps_done: Arc::new(AtomicUsize::new(steps_done)),
+            rounds_started: Arc::new(AtomicUsize::new(rounds)),
+            learner_stop: Some(learner_stop),
+            ..Self::default()
+        }
+    }
+
+    /// Steps done when round `round` ended (known once it has).
+    pub fn steps_at_end_of(&self, round: usize) -> Option<usize> {
+        self.round_ends
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(&round)
+            .copied()
+    }
+
+    pub fn steps_done(&self) -> usize {
+        self.steps_done.load(Ordering::SeqCst)
+    }
+
+    /// Ends the current round after the step in progress (Ctrl-C): burn-train then validates
+    /// and checkpoints as at any round's end, and the next round is empty.
+    pub fn request_stop(&self) {
+        self.stop.store(true, Ordering::SeqCst);
+    }
+
+    pub fn stop_requested(&self) -> bool {
+        self.stop.load(Ordering::SeqCst)
+    }
+}
+
+/// burn-train's loader: each `iter()` (one burn-train epoch) yields the next round, the steps
+/// `done .. min(done + steps_per_round, total)`; a round cut short by
+/// [`StepCursor::request_stop`] ends after the batch in progress.
 pub struct RoundLoader<I, O> {
     dataset: Arc<dyn PositionedDataset<I>>,
     batcher: Arc<dyn Batcher<I, O>>,
     batch_size: usize,
-    batches_per_round: usize,
-    /// The round the next `iter()` yields (shared by clones for other devices).
-    next_round: Arc<AtomicUsize>,
-    /// `false`: every `iter()` yields round 0 again (validation).
-    advance: bool,
+    steps_per_round: usize,
+    total_steps: usize,
+    /// `None`: every `iter()` yields the same `steps_per_round` batches (validation).
+    cursor: Option<StepCursor>,
     device: Device,
     /// Batches made ahead of the training step.
     prefetch: usize,
@@ -106,25 +167,58 @@ where
     I: Send + 'static,
     O: Send + 'static,
 {
-    /// A loader whose first `iter()` yields round `first_round`.
-    pub fn new(
+    /// The training loader of a run of `total_steps` steps.
+    pub fn training(
         dataset: Arc<dyn PositionedDataset<I>>,
         batcher: Arc<dyn Batcher<I, O>>,
         batch_size: usize,
-        batches_per_round: usize,
-        first_round: usize,
-        advance: bool,
+        steps_per_round: usize,
+        total_steps: usize,
+        cursor: StepCursor,
         device: Device,
     ) -> Self {
         Self {
             dataset,
             batcher,
             batch_size: batch_size.max(1),
-            batches_per_round,
-            next_round: Arc::new(AtomicUsize::new(first_round)),
-            advance,
+            steps_per_round: steps_per_round.max(1),
+            total_steps,
+            cursor: Some(cursor),
             device,
             prefetch: 2,
+        }
+    }
+
+    /// A loader of the same `batches` batches at every `iter()`.
+    pub fn fixed(
+        dataset: Arc<dyn PositionedDataset<I>>,
+        batcher: Arc<dyn Batcher<I, O>>,
+        batch_size: usize,
+        batches: usize,
+        device: Device,
+    ) -> Self {
+        Self {
+            dataset,
+            batcher,
+            batch_size: batch_size.max(1),
+            steps_per_round: batches,
+            total_steps: batches,
+            cursor: None,
+            device,
+            prefetch: 2,
+        }
+    }
+
+    fn clone_on(&self, device: &Device, steps_per_round: usize) -> Self {
+        Self {
+            dataset: self.dataset.clone(),
+            batcher: self.batcher.clone(),
+            batch_size: self.batch_size,
+            steps_per_round,
+            total_steps: self.total_steps,
+            cursor: self.cursor.clone(),
+            device: device.clone(),
+            prefetch: self.prefetch,
         }
     }
 }
@@ -135,29 +229,45 @@ where
     O: Send + 'static,
 {
     fn iter<'a>(&'a self) -> Box<dyn DataLoaderIterator<O> + 'a> {
-        let round = if self.advance {
-            self.next_round.fetch_add(1, Ordering::SeqCst)
-        } else {
-            self.next_round.load(Ordering::SeqCst)
+        let round = self
+            .cursor
+            .as_ref()
+            .map(|c| c.rounds_started.fetch_add(1, Ordering::SeqCst) + 1);
+        let (first_step, steps) = match &self.cursor {
+            Some(cursor) if cursor.stop_requested() => {
+                // The round after a graceful stop: nothing to train, and the learner stops.
+                if let Some(stop) = &cursor.learner_stop {
+                    stop.stop(Some("stopped on request (Ctrl-C)"));
+                }
+                (cursor.steps_done(), 0)
+            }
+            Some(cursor) => {
+                let done = cursor.steps_done();
+                (
+                    done,
+                    self.steps_per_round
+                        .min(self.total_steps.saturating_sub(done)),
+                )
+            }
+            None => (0, self.steps_per_round),
         };
-        let first_position = round * self.batches_per_round * self.batch_size;
         let (sender, receiver) = sync_channel(self.prefetch);
         let (dataset, batcher, device) = (
             self.dataset.clone(),
             self.batcher.clone(),
             self.device.clone(),
         );
-        let (batch_size, batches) = (self.batch_size, self.batches_per_round);
+        let batch_size = self.batch_size;
         std::thread::spawn(move || {
-            for b in 0..batches {
-                let start = first_position + b * batch_size;
+            for step in first_step..first_step + steps {
+                let start = step * batch_size;
                 let items: Result<Vec<I>, DatasetError> = (start..start + batch_size)
                     .into_par_iter()
                     .map(|p| dataset.at_position(p))
                     .collect();
                 let batch = items.map(|items| batcher.batch(items, &device));
                 let failed = batch.is_err();
-                // The receiver is gone when the epoch was cut short: stop making batches.
+                // The receiver is gone when the round was cut short: stop making batches.
                 if sender.send(batch).is_err() || failed {
                     return;
                 }
@@ -166,42 +276,26 @@ where
         Box::new(RoundIterator {
             receiver,
             done: 0,
-            total: batches,
+            total: steps,
             batch_size,
+            cursor: self.cursor.clone(),
+            round: round.unwrap_or(0),
         })
     }
 
     fn num_items(&self) -> usize {
-        self.batches_per_round * self.batch_size
+        self.steps_per_round * self.batch_size
     }
 
     fn to_device(&self, device: &Device) -> Arc<dyn DataLoader<O>> {
-        Arc::new(Self {
-            dataset: self.dataset.clone(),
-            batcher: self.batcher.clone(),
-            batch_size: self.batch_size,
-            batches_per_round: self.batches_per_round,
-            next_round: self.next_round.clone(),
-            advance: self.advance,
-            device: device.clone(),
-            prefetch: self.prefetch,
-        })
+        Arc::new(self.clone_on(device, self.steps_per_round))
     }
 
     fn slice(&self, start: usize, end: usize) -> Arc<dyn DataLoader<O>> {
-        // burn-train slices loaders to split them between devices; a round of `end − start`
-        // items is the closest thing this loader has.
-        let batches = end.saturating_sub(start).div_ceil(self.batch_size).max(1);
-        Arc::new(Self {
-            dataset: self.dataset.clone(),
-            batcher: self.batcher.clone(),
-            batch_size: self.batch_size,
-            batches_per_round: batches,
-            next_round: self.next_round.clone(),
-            advance: self.advance,
-            device: self.device.clone(),
-            prefetch: self.prefetch,
-        })
+        // burn-train slices loaders between devices; a round of `end − start` items is the
+        // closest thing this loader has (multi-device runs are not supported yet).
+        let steps = end.saturating_sub(start).div_ceil(self.batch_size);
+        Arc::new(self.clone_on(&self.device, steps))
     }
 }
 
@@ -210,17 +304,36 @@ struct RoundIterator<O> {
     done: usize,
     total: usize,
     batch_size: usize,
+    cursor: Option<StepCursor>,
+    round: usize,
+}
+
+impl<O> RoundIterator<O> {
+    fn end_round(&self) {
+        if let Some(cursor) = &self.cursor {
+            cursor
+                .round_ends
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .insert(self.round, cursor.steps_done());
+        }
+    }
 }
 
 impl<O> Iterator for RoundIterator<O> {
     type Item = Result<O, DatasetError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        if self.done == self.total {
+        let stopped = self.cursor.as_ref().is_some_and(StepCursor::stop_requested);
+        if self.done == self.total || stopped {
+            self.end_round();
             return None;
         }
         let batch = self.receiver.recv().ok()?;
         self.done += 1;
+        if let Some(cursor) = &self.cursor {
+            cursor.steps_done.fetch_add(1, Ordering::SeqCst);
+        }
         Some(batch)
     }
 }
