@@ -74,6 +74,9 @@ pub struct Args {
     /// --compare folder), after alignment.
     #[arg(long, requires = "epi_row")]
     epi_out: Option<PathBuf>,
+    /// Also write the report as JSON to this file (whatever --format prints).
+    #[arg(long)]
+    json_out: Option<PathBuf>,
     /// Height in pixels of one frame in the EPI picture.
     #[arg(long, default_value_t = 4)]
     epi_rows_per_frame: usize,
@@ -133,6 +136,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .unwrap_or(&predictions[0]);
         write_epi(&args, shown, row, out, &options)?;
         eprintln!("EPI picture of row {row} written to {}", out.display());
+    }
+    if let Some(path) = &args.json_out {
+        let json = format_json(&reports).context("serialising the report")? + "\n";
+        std::fs::write(path, json).with_context(|| format!("writing {}", path.display()))?;
     }
     let text = match args.format {
         Format::Table => format_table(&reports),
