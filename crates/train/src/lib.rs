@@ -5,8 +5,10 @@
 //! images, like the online pipeline); [`loader`] turns samples into burn batches.
 
 pub mod augment;
+pub mod bench;
 pub mod checkpoint;
 pub mod loader;
+pub mod progress;
 pub mod recipe;
 pub mod run;
 pub mod run_log;

@@ -25,7 +25,7 @@ use burn::tensor::Device;
 use burn::train::checkpoint::KeepLastNCheckpoints;
 use burn::train::metric::LossMetric;
 use burn::train::renderer::default_renderer;
-use burn::train::{Interrupter, Learner, SupervisedTraining};
+use burn::train::{ExecutionStrategy, Interrupter, Learner, MultiDeviceOptim, SupervisedTraining};
 use tcod_fusion::TemporalFusion;
 use tcod_nets::{NormKind, SafetensorsOptions, SpatialFusionNet, TemporalFusionNet, Vgg16Features};
 
@@ -102,6 +102,9 @@ pub struct TrainRequest {
     pub resume: bool,
     /// The device to train on (its autodiff version is used).
     pub device: Device,
+    /// Data-parallel devices (burn-train's multi-device strategy); empty or one: `device` alone.
+    /// Each step then takes one batch per device.
+    pub devices: Vec<Device>,
     /// For Φ on d_f: the trained Θ (weights file or run folder).
     pub temporal: Option<PathBuf>,
 }
@@ -136,8 +139,10 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
         init,
         resume,
         device,
+        devices,
         temporal,
     } = request;
+    let shards = devices.len().max(1);
     recipe.validate().map_err(TrainError::Setup)?;
     let vgg_path = match recipe.network {
         Network::Temporal => recipe.vgg_weights_needed().map_err(TrainError::Setup)?,
@@ -208,7 +213,8 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
             training.len(),
             recipe.batch_size,
         )
-        .map_err(io(&out.join("log.jsonl")))?,
+        .map_err(io(&out.join("log.jsonl")))?
+        .with_devices(shards),
     );
 
     device.seed(recipe.seed);
@@ -258,7 +264,8 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
                 total_steps,
                 cursor.clone(),
                 train_device.clone(),
-            );
+            )
+            .with_devices(shards);
             let valid_loader = RoundLoader::<ThetaSample, _>::fixed(
                 Arc::new(Fixed(crate::loader::ThetaDataset::new(
                     validation.clone().unwrap_or_else(|| training.clone()),
@@ -278,6 +285,7 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
                 &interrupter,
                 &cursor,
                 &dashboard,
+                &devices,
                 Arc::new(train_loader),
                 Arc::new(valid_loader),
             )?;
@@ -331,7 +339,8 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
                 total_steps,
                 cursor.clone(),
                 train_device.clone(),
-            );
+            )
+            .with_devices(shards);
             let valid_loader = RoundLoader::<PhiSample, _>::fixed(
                 Arc::new(Fixed(crate::loader::PhiDataset::new(
                     validation.clone().unwrap_or_else(|| training.clone()),
@@ -354,6 +363,7 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
                 &interrupter,
                 &cursor,
                 &dashboard,
+                &devices,
                 Arc::new(train_loader),
                 Arc::new(valid_loader),
             )?;
@@ -425,6 +435,7 @@ fn launch<M>(
     interrupter: &Interrupter,
     cursor: &StepCursor,
     dashboard: &Interrupter,
+    devices: &[Device],
     train_loader: Arc<dyn burn::data::dataloader::DataLoader<<M as burn::train::TrainStep>::Input>>,
     valid_loader: Arc<
         dyn burn::data::dataloader::DataLoader<<M as burn::train::InferenceStep>::Input>,
@@ -459,6 +470,11 @@ where
         .num_epochs(rounds);
     if let Some(round) = last_round {
         training = training.checkpoint(round);
+    }
+    if devices.len() > 1 {
+        training = training.with_training_strategy(
+            ExecutionStrategy::multi(devices.to_vec(), MultiDeviceOptim::OptimMainDevice).into(),
+        );
     }
     let result = training.launch(learner);
     if let Some(error) = result.error {

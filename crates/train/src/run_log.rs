@@ -21,6 +21,8 @@ pub struct RunLog {
     learning_rate: f64,
     samples_per_epoch: usize,
     batch_size: usize,
+    /// Devices of a data-parallel run: each optimiser step is one call per device.
+    devices: usize,
 }
 
 impl std::fmt::Debug for RunLog {
@@ -37,6 +39,8 @@ struct LogState {
     /// The loss of every step logged by this process, in order (tests, the closing summary).
     losses: Vec<f64>,
     last_validation: Option<Map<String, Value>>,
+    /// Per-device parts of the step in progress: (loss, terms, samples).
+    parts: Vec<(f64, Vec<(String, f64)>, usize)>,
 }
 
 #[derive(Default)]
@@ -83,11 +87,20 @@ impl RunLog {
                 validation: Validation::default(),
                 losses: Vec::new(),
                 last_validation: None,
+                parts: Vec::new(),
             }),
             learning_rate,
             samples_per_epoch: samples_per_epoch.max(1),
             batch_size,
+            devices: 1,
         })
+    }
+
+    /// A data-parallel run on `devices` devices: one line per optimiser step, the means of the
+    /// devices' losses (each device's step reports separately).
+    pub fn with_devices(mut self, devices: usize) -> Self {
+        self.devices = devices.max(1);
+        self
     }
 
     pub fn path(&self) -> &Path {
@@ -102,19 +115,42 @@ impl RunLog {
     pub fn step(&self, loss: f64, terms: &[(&str, f64)], batch: usize) {
         let mut state = self.lock();
         flush_validation(&mut state);
+        state.parts.push((
+            loss,
+            terms.iter().map(|(n, v)| (n.to_string(), *v)).collect(),
+            batch,
+        ));
+        if state.parts.len() < self.devices {
+            return;
+        }
+        let parts = std::mem::take(&mut state.parts);
+        let n = parts.len() as f64;
+        let loss = parts.iter().map(|p| p.0).sum::<f64>() / n;
+        let batch: usize = parts.iter().map(|p| p.2).sum();
+        let terms: Vec<(String, f64)> = parts[0]
+            .1
+            .iter()
+            .enumerate()
+            .map(|(i, (name, _))| {
+                (
+                    name.clone(),
+                    parts.iter().map(|p| p.1[i].1).sum::<f64>() / n,
+                )
+            })
+            .collect();
         state.step += 1;
         let now = Instant::now();
         let samples_per_s = state
             .last_step_at
             .map(|t| batch as f64 / (now - t).as_secs_f64().max(1e-9));
         state.last_step_at = Some(now);
-        let epoch = (state.step - 1) * self.batch_size / self.samples_per_epoch;
+        let epoch = (state.step - 1) * self.batch_size * self.devices / self.samples_per_epoch;
         let mut line = Map::new();
         line.insert("step".into(), state.step.into());
         line.insert("epoch".into(), epoch.into());
         line.insert("loss".into(), number(loss));
         for (name, value) in terms {
-            line.insert((*name).into(), number(*value));
+            line.insert(name, number(value));
         }
         line.insert("lr".into(), number(self.learning_rate));
         line.insert(

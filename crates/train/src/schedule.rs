@@ -157,6 +157,9 @@ pub struct RoundLoader<I, O> {
     total_steps: usize,
     /// `None`: every `iter()` yields the same `steps_per_round` batches (validation).
     cursor: Option<StepCursor>,
+    /// `(i, k)`: this loader feeds device `i` of `k` (data parallel); each step takes `k`
+    /// consecutive batches of the schedule, batch `i` here.
+    shard: (usize, usize),
     device: Device,
     /// Batches made ahead of the training step.
     prefetch: usize,
@@ -184,9 +187,17 @@ where
             steps_per_round: steps_per_round.max(1),
             total_steps,
             cursor: Some(cursor),
+            shard: (0, 1),
             device,
             prefetch: 2,
         }
+    }
+
+    /// Splits each step between `devices` devices (burn-train's multi-device strategy slices
+    /// the loader once per device).
+    pub fn with_devices(mut self, devices: usize) -> Self {
+        self.shard = (0, devices.max(1));
+        self
     }
 
     /// A loader of the same `batches` batches at every `iter()`.
@@ -204,19 +215,21 @@ where
             steps_per_round: batches,
             total_steps: batches,
             cursor: None,
+            shard: (0, 1),
             device,
             prefetch: 2,
         }
     }
 
-    fn clone_on(&self, device: &Device, steps_per_round: usize) -> Self {
+    fn clone_on(&self, device: &Device, shard: (usize, usize)) -> Self {
         Self {
             dataset: self.dataset.clone(),
             batcher: self.batcher.clone(),
             batch_size: self.batch_size,
-            steps_per_round,
+            steps_per_round: self.steps_per_round,
             total_steps: self.total_steps,
             cursor: self.cursor.clone(),
+            shard,
             device: device.clone(),
             prefetch: self.prefetch,
         }
@@ -229,10 +242,15 @@ where
     O: Send + 'static,
 {
     fn iter<'a>(&'a self) -> Box<dyn DataLoaderIterator<O> + 'a> {
-        let round = self
-            .cursor
-            .as_ref()
-            .map(|c| c.rounds_started.fetch_add(1, Ordering::SeqCst) + 1);
+        // Shard 0 keeps the books (rounds, steps); the others follow the same cursor.
+        let keeps_books = self.shard.0 == 0;
+        let round = self.cursor.as_ref().map(|c| {
+            if keeps_books {
+                c.rounds_started.fetch_add(1, Ordering::SeqCst) + 1
+            } else {
+                c.rounds_started.load(Ordering::SeqCst)
+            }
+        });
         let (first_step, steps) = match &self.cursor {
             Some(cursor) if cursor.stop_requested() => {
                 // The round after a graceful stop: nothing to train, and the learner stops.
@@ -258,9 +276,10 @@ where
             self.device.clone(),
         );
         let batch_size = self.batch_size;
+        let (shard, shards) = self.shard;
         std::thread::spawn(move || {
             for step in first_step..first_step + steps {
-                let start = step * batch_size;
+                let start = (step * shards + shard) * batch_size;
                 let items: Result<Vec<I>, DatasetError> = (start..start + batch_size)
                     .into_par_iter()
                     .map(|p| dataset.at_position(p))
@@ -278,7 +297,8 @@ where
             done: 0,
             total: steps,
             batch_size,
-            cursor: self.cursor.clone(),
+            cursor: self.cursor.clone().filter(|_| keeps_books),
+            follows: self.cursor.clone().filter(|_| !keeps_books),
             round: round.unwrap_or(0),
         })
     }
@@ -288,14 +308,16 @@ where
     }
 
     fn to_device(&self, device: &Device) -> Arc<dyn DataLoader<O>> {
-        Arc::new(self.clone_on(device, self.steps_per_round))
+        Arc::new(self.clone_on(device, self.shard))
     }
 
-    fn slice(&self, start: usize, end: usize) -> Arc<dyn DataLoader<O>> {
-        // burn-train slices loaders between devices; a round of `end − start` items is the
-        // closest thing this loader has (multi-device runs are not supported yet).
-        let steps = end.saturating_sub(start).div_ceil(self.batch_size);
-        Arc::new(self.clone_on(&self.device, steps))
+    /// burn-train's multi-device strategy slices `num_items()` into one equal range per
+    /// device: the range's position names the shard.
+    fn slice(&self, start: usize, _end: usize) -> Arc<dyn DataLoader<O>> {
+        let shards = self.shard.1;
+        let per_shard = (self.num_items() / shards).max(1);
+        let index = (start / per_shard).min(shards - 1);
+        Arc::new(self.clone_on(&self.device, (index, shards)))
     }
 }
 
@@ -305,6 +327,8 @@ struct RoundIterator<O> {
     total: usize,
     batch_size: usize,
     cursor: Option<StepCursor>,
+    /// The cursor of another shard's books: read for stops, never advanced here.
+    follows: Option<StepCursor>,
     round: usize,
 }
 
@@ -324,7 +348,11 @@ impl<O> Iterator for RoundIterator<O> {
     type Item = Result<O, DatasetError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        let stopped = self.cursor.as_ref().is_some_and(StepCursor::stop_requested);
+        let stopped = self
+            .cursor
+            .iter()
+            .chain(&self.follows)
+            .any(StepCursor::stop_requested);
         if self.done == self.total || stopped {
             self.end_round();
             return None;

@@ -46,6 +46,7 @@ fn run(recipe: &Recipe, out: &Path, resume: bool) -> Result<TrainSummary, String
         init: None,
         resume,
         device: tcod_nets::default_device(),
+        devices: Vec::new(),
         temporal: None,
     })
     .map_err(|e| e.to_string())
@@ -167,4 +168,96 @@ fn bad_setups_fail_before_any_step_naming_the_problem() {
     recipe.data.phi_input = tcod_train::samples::PhiInput::Fused;
     let err = run(&recipe, dir.path(), false).unwrap_err();
     assert!(err.contains("--temporal"), "{err}");
+}
+
+/// Θ trained where the prior is right (reprojected ground truth) and d_t is a noisy estimate
+/// learns to keep the prior (α < 0.5); the exported weights, re-imported in either α
+/// convention, give the very α of the run's final weights.
+#[test]
+fn a_theta_that_favours_the_prior_keeps_doing_so_after_export_and_reimport() {
+    use tcod_nets::{AlphaConvention, Precision, SafetensorsOptions, TemporalFusionNet};
+    let dir = tempfile::tempdir().unwrap();
+    let mut recipe = tiny(Network::Temporal, true);
+    recipe.steps = Some(16);
+    recipe.checkpoint_every = 16;
+    let summary = run(&recipe, dir.path(), false).unwrap();
+    let weights = summary.final_weights.unwrap();
+
+    // A training sample (no augmentation) to ask Θ about.
+    let sources = tcod_train::samples::sources::open_sources(&recipe.data).unwrap();
+    let generator =
+        tcod_train::samples::SampleGenerator::new(sources.training, recipe.sample_settings(false))
+            .unwrap();
+    let sample = generator.theta_sample(0, 0).unwrap();
+    let (width, height) = sample.gt.size();
+    let alpha_of = |net: &TemporalFusionNet| {
+        net.predict_alpha(
+            width,
+            height,
+            sample.depth.data(),
+            sample.rgb.data(),
+            sample.prior_depth.data(),
+            sample.prior_rgb.data(),
+        )
+        .unwrap()
+    };
+    let device = tcod_nets::default_device();
+    let trained = TemporalFusionNet::load(&weights, &device).unwrap();
+    let alpha = alpha_of(&trained);
+    let mean = alpha.iter().map(|&a| a as f64).sum::<f64>() / alpha.len() as f64;
+    assert!(
+        mean < 0.4,
+        "the trained Θ should keep the prior: mean α = {mean}"
+    );
+
+    for convention in [AlphaConvention::Paper, AlphaConvention::Release] {
+        let path = dir.path().join(format!("{convention:?}.safetensors"));
+        trained
+            .save_safetensors(
+                &path,
+                SafetensorsOptions {
+                    precision: Precision::F32,
+                    convention,
+                },
+            )
+            .unwrap();
+        let again = alpha_of(&TemporalFusionNet::load(&path, &device).unwrap());
+        let worst = alpha
+            .iter()
+            .zip(&again)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "{convention:?}: α changed by {worst}");
+    }
+}
+
+/// Two devices through burn-train's multi-device strategy (two CPU devices here): each step
+/// takes one batch per device, so its first loss is the single-device loss of the double batch.
+#[test]
+fn two_devices_split_each_step_like_a_double_batch() {
+    let mut recipe = tiny(Network::Temporal, true);
+    recipe.steps = Some(2);
+    recipe.checkpoint_every = 2;
+    recipe.batch_size = 1;
+    let dir = tempfile::tempdir().unwrap();
+    let device = tcod_nets::default_device();
+    let parallel = train(TrainRequest {
+        recipe: recipe.clone(),
+        out: dir.path().join("parallel"),
+        init: None,
+        resume: false,
+        device: device.clone(),
+        devices: vec![device.clone(), device.clone()],
+        temporal: None,
+    })
+    .unwrap();
+    assert_eq!(parallel.losses.len(), 2, "one log line per optimiser step");
+    let mut double = recipe.clone();
+    double.batch_size = 2;
+    let single = run(&double, &dir.path().join("single"), false).unwrap();
+    let (a, b) = (parallel.losses[0], single.losses[0]);
+    assert!(
+        (a - b).abs() <= 1e-3 * b.abs(),
+        "first step: two devices {a}, one device {b}"
+    );
 }

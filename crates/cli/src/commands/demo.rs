@@ -1,7 +1,10 @@
 //! `tcod demo`: the main job end to end on built-in synthetic data.
 //!
 //! It runs the same subcommands a user would, printing each as a command line so the demo
-//! doubles as a tutorial: synthesise → check → (export a bundle) → infer → eval.
+//! doubles as a tutorial: synthesise held-out sequences → check → train Θ on the quickstart
+//! recipe (scenes rendered on the fly, other seeds than the held-out ones) → train Φ on Θ's
+//! d_f → export the bundle → infer on the held-out sequences → eval input against fused.
+//! Running it again on the same folder resumes an unfinished training and reuses what is done.
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
@@ -12,15 +15,21 @@ use clap::Parser;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Folder for everything the demo writes: data/ (synthetic sequences), bundle/, fused/,
-    /// epi/. Running again with the same folder reuses the data already there.
+    /// Folder for everything the demo writes: data/ (held-out synthetic sequences),
+    /// temporal/ and spatial/ (training runs), bundle/, fused/, epi/, eval.json. Running again
+    /// with the same folder resumes or reuses what is there.
     #[arg(long, default_value = "runs/demo")]
     out: PathBuf,
-    /// A model bundle to fuse with (from `tcod model import-release` or `tcod export`).
-    /// Without it the demo builds a bundle of untrained, randomly initialised networks, which
-    /// exercises the whole pipeline but says nothing about the method's quality.
+    /// A model bundle to fuse with (from `tcod model import-release` or `tcod export`): skips
+    /// the training.
     #[arg(long)]
     model: Option<PathBuf>,
+    /// Training steps of Θ (default: the quickstart recipe's).
+    #[arg(long)]
+    temporal_steps: Option<usize>,
+    /// Training steps of Φ (default: the quickstart recipe's).
+    #[arg(long)]
+    spatial_steps: Option<usize>,
     /// Number of synthetic sequences.
     #[arg(long, default_value_t = 2)]
     sequences: usize,
@@ -42,7 +51,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let data = args.out.join("data");
     let fused = args.out.join("fused");
     let epi = args.out.join("epi");
-    std::fs::create_dir_all(&epi).with_context(|| format!("creating {}", epi.display()))?;
+    let eval_dir = args.out.join("eval");
+    for dir in [&epi, &eval_dir] {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let mut reports = serde_json::Map::new();
 
     // 1. Synthetic sequences with exact ground truth (reused when already there).
     let sequence_dirs = existing_sequences(&data)?;
@@ -61,8 +74,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "synth".as_ref(),
             "--out".as_ref(),
             data.as_os_str(),
+            // Evaluation scenes: a seed space disjoint from the training scenes'.
             "--preset".as_ref(),
-            "quickstart".as_ref(),
+            "eval".as_ref(),
             "--sequences".as_ref(),
             sequences.as_ref(),
             "--frames".as_ref(),
@@ -85,22 +99,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         step(&["check".as_ref(), dir.as_os_str()])?;
     }
 
-    // 3. The networks.
+    // 3. The networks: trained here unless a bundle is given.
     let bundle = match &args.model {
         Some(bundle) => bundle.clone(),
-        None => {
-            let bundle = args.out.join("bundle-untrained");
-            if !bundle.join("manifest.json").exists() {
-                println!("\nno --model given: using randomly initialised networks (the numbers below show the pipeline working, not the method's accuracy)");
-                step(&[
-                    "export".as_ref(),
-                    "--random-init".as_ref(),
-                    "--out".as_ref(),
-                    bundle.as_os_str(),
-                ])?;
-            }
-            bundle
-        }
+        None => train_networks(&args)?,
     };
 
     // 4. Online fusion, then 5. the paper's metrics, input estimate against fused output.
@@ -122,6 +124,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let fused_depth = output.join("depth");
         let picture = epi.join(Path::new(name).with_extension("png"));
         let row = epi_row(&args.size).to_string();
+        let report = eval_dir.join(Path::new(name).with_extension("json"));
         step(&[
             "eval".as_ref(),
             "--sequence".as_ref(),
@@ -134,10 +137,90 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             row.as_ref(),
             "--epi-out".as_ref(),
             picture.as_os_str(),
+            "--json-out".as_ref(),
+            report.as_os_str(),
         ])?;
+        let text = std::fs::read_to_string(&report)
+            .with_context(|| format!("reading {}", report.display()))?;
+        let value: serde_json::Value =
+            serde_json::from_str(&text).with_context(|| format!("reading {}", report.display()))?;
+        reports.insert(name.to_string_lossy().into_owned(), value);
     }
-    println!("\ndone: everything is under {}", args.out.display());
+    let eval_path = args.out.join("eval.json");
+    let all = serde_json::json!({ "sequences": reports });
+    std::fs::write(&eval_path, serde_json::to_string_pretty(&all)? + "\n")
+        .with_context(|| format!("writing {}", eval_path.display()))?;
+    println!(
+        "\ndone: everything is under {} (metrics in {})",
+        args.out.display(),
+        eval_path.display()
+    );
     Ok(ExitCode::SUCCESS)
+}
+
+/// The quickstart recipes, built in so the demo runs from any folder.
+const QUICKSTART_TEMPORAL: &str = include_str!("../../../../configs/quickstart-temporal.toml");
+const QUICKSTART_SPATIAL: &str = include_str!("../../../../configs/quickstart-spatial.toml");
+
+/// Trains Θ, then Φ on Θ's d_f, and exports both: `DIR/temporal/`, `DIR/spatial/`, `DIR/bundle/`.
+/// A finished run is reused, an unfinished one resumed.
+fn train_networks(args: &Args) -> anyhow::Result<PathBuf> {
+    let temporal = args.out.join("temporal");
+    let spatial = args.out.join("spatial");
+    let bundle = args.out.join("bundle");
+    for (network, recipe_text, run, steps) in [
+        (
+            "temporal",
+            QUICKSTART_TEMPORAL,
+            &temporal,
+            args.temporal_steps,
+        ),
+        ("spatial", QUICKSTART_SPATIAL, &spatial, args.spatial_steps),
+    ] {
+        if run
+            .join("final")
+            .join(format!("{network}.safetensors"))
+            .is_file()
+        {
+            println!(
+                "\nreusing the trained {network} network in {}",
+                run.display()
+            );
+            continue;
+        }
+        let recipe = args.out.join(format!("quickstart-{network}.toml"));
+        std::fs::write(&recipe, recipe_text)
+            .with_context(|| format!("writing {}", recipe.display()))?;
+        let mut command: Vec<std::ffi::OsString> = vec![
+            "train".into(),
+            network.into(),
+            "--config".into(),
+            recipe.clone().into(),
+            "--out".into(),
+            run.clone().into(),
+        ];
+        if let Some(steps) = steps {
+            command.extend(["--steps".into(), steps.to_string().into()]);
+        }
+        if network == "spatial" {
+            command.extend(["--temporal".into(), temporal.clone().into()]);
+        }
+        if run.join("checkpoints").is_dir() {
+            command.push("--resume".into());
+        }
+        let refs: Vec<&std::ffi::OsStr> = command.iter().map(|a| a.as_os_str()).collect();
+        step(&refs)?;
+    }
+    step(&[
+        "export".as_ref(),
+        "--temporal".as_ref(),
+        temporal.as_os_str(),
+        "--spatial".as_ref(),
+        spatial.as_os_str(),
+        "--out".as_ref(),
+        bundle.as_os_str(),
+    ])?;
+    Ok(bundle)
 }
 
 /// Prints one subcommand as a command line and runs it in this process. A check that only

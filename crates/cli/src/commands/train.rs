@@ -46,6 +46,10 @@ pub struct Args {
     /// feature of the same name).
     #[arg(long, default_value = "flex")]
     device: String,
+    /// Data-parallel training on several devices (comma-separated, e.g. `cuda:0,cuda:1`)
+    /// through burn-train's multi-device strategy: each step takes one batch per device.
+    #[arg(long, value_delimiter = ',', conflicts_with = "device")]
+    devices: Vec<String>,
     /// For `train spatial` on d_f: the trained Θ (weights file or run folder).
     #[arg(long)]
     temporal: Option<PathBuf>,
@@ -88,13 +92,22 @@ pub fn run(command: TrainCommand) -> anyhow::Result<ExitCode> {
             .unwrap_or_else(|| "train".into());
         PathBuf::from("runs").join(stem)
     });
-    let device = device_arg(&args.device)?;
+    let devices = args
+        .devices
+        .iter()
+        .map(|d| device_arg(d))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let device = match devices.first() {
+        Some(first) => first.clone(),
+        None => device_arg(&args.device)?,
+    };
     let summary = train(TrainRequest {
         recipe,
         out: out.clone(),
         init: args.init,
         resume: args.resume,
         device,
+        devices,
         temporal: args.temporal,
     })
     .with_context(|| format!("training into {}", out.display()))?;

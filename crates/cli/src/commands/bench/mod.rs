@@ -6,6 +6,7 @@ mod nets;
 mod pipeline;
 mod samples;
 mod splat;
+mod train;
 
 #[derive(clap::Subcommand)]
 pub enum BenchCommand {
@@ -17,6 +18,9 @@ pub enum BenchCommand {
     Pipeline(pipeline::Args),
     /// Θ training samples per second through the parallel loader, and the splat's share.
     Samples(samples::Args),
+    /// Time per optimiser step (forward, loss, backward, Adam) of Θ or Φ on a random batch,
+    /// GMAC/s and peak memory.
+    Train(train::Args),
 }
 
 pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
@@ -25,5 +29,6 @@ pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Splat(args) => splat::run(args),
         BenchCommand::Pipeline(args) => pipeline::run(args),
         BenchCommand::Samples(args) => samples::run(args),
+        BenchCommand::Train(args) => train::run(args),
     }
 }
