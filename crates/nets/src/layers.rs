@@ -96,7 +96,9 @@ pub fn reflect_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
 pub fn reflect_pad1(x: Tensor<4>) -> Tensor<4> {
     let [_, _, height, width] = x.dims();
     if height < 2 || width < 2 {
-        return x.pad((1, 1, 1, 1), PadMode::Reflect);
+        // A reflection of a one-pixel side is undefined (PyTorch raises, burn panics): 16×16
+        // inputs reach 1×1 at the U-Net's bottom. Repeating the pixel is the only extension.
+        return x.pad((1, 1, 1, 1), PadMode::Edge);
     }
     let x = Tensor::cat(
         vec![
@@ -299,6 +301,30 @@ mod tests {
             let expected = x.clone().pad((1, 1, 1, 1), PadMode::Reflect);
             assert_eq!(max_abs_diff(reflect_pad1(x), expected), 0.0);
         }
+    }
+
+    #[test]
+    fn one_pixel_sides_are_padded_by_repetition_and_the_networks_run_at_16_px() {
+        let x = random([1, 2, 1, 3]);
+        let padded = reflect_pad1(x.clone());
+        assert_eq!(padded.dims(), [1, 2, 3, 5]);
+        let expected = x.pad((1, 1, 1, 1), PadMode::Edge);
+        assert_eq!(max_abs_diff(padded, expected), 0.0);
+        let device = Device::flex();
+        let phi = crate::SpatialFusionNet::new(NormKind::Instance, &device);
+        let s = phi.forward_padded(random([1, 4, 16, 16])).unwrap();
+        let values = crate::input::tensor_to_vec(s).unwrap();
+        assert!(values.len() == 256 && values.iter().all(|v| v.is_finite()));
+        let theta = crate::TemporalFusionNet::new(NormKind::Layer, &device);
+        let alpha = theta
+            .forward_padded(
+                random([1, 1, 16, 16]),
+                random([1, 3, 16, 16]),
+                random([1, 1, 16, 16]),
+                random([1, 3, 16, 16]),
+            )
+            .unwrap();
+        assert_eq!(alpha.dims(), [1, 1, 16, 16]);
     }
 
     #[test]

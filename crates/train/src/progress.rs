@@ -265,7 +265,9 @@ impl PlainProgress {
             return;
         };
         let (at, at_step) = split.last_line;
-        if now.saturating_duration_since(at) < self.every || split.steps <= at_step {
+        let last_step = split.total_steps() == Some(split.steps);
+        if now.saturating_duration_since(at) < self.every || split.steps <= at_step || last_step {
+            // The split's end prints the last step.
             return;
         }
         let per_step = per_step(now.saturating_duration_since(at), split.steps - at_step);
@@ -669,6 +671,8 @@ mod tests {
             "train round 2/4  step 10/100  loss 0.1464  (1.0 s/step)"
         );
         assert!(progress[1].starts_with("train round 2/4  step 20/100  loss "));
+        let last = lines.iter().filter(|l| l.contains("step 100/100"));
+        assert_eq!(last.count(), 1, "{lines:#?}");
         assert_eq!(lines[0], "theta: rounds 2..4 of 4");
         assert_eq!(lines[1], "round 2/4: 100 steps");
     }

@@ -459,7 +459,7 @@ where
     let mut training = SupervisedTraining::new(out, train_loader, valid_loader)
         .metric_train_numeric(LossMetric::new())
         .metric_valid_numeric(LossMetric::new())
-        .renderer(default_renderer(dashboard.clone(), last_round))
+        .renderer(renderer(dashboard, last_round))
         .with_custom_checkpointers(
             checkpointer("model")?.with_steps(cursor.clone()),
             checkpointer("optim")?,
@@ -484,6 +484,22 @@ where
         result.model,
         result.interrupted.is_some() || cursor.stop_requested(),
     ))
+}
+
+/// burn-train's dashboard in a terminal; one line per round and every 10 s otherwise (burn's
+/// own plain renderer prints a debug dump at every step).
+fn renderer(
+    dashboard: &Interrupter,
+    last_round: Option<usize>,
+) -> Box<dyn burn::train::renderer::MetricsRenderer> {
+    use std::io::IsTerminal;
+    if std::io::stdout().is_terminal() {
+        default_renderer(dashboard.clone(), last_round)
+    } else {
+        Box::new(crate::progress::PlainProgress::new(
+            std::time::Duration::from_secs(10),
+        ))
+    }
 }
 
 /// Turns Ctrl-C and the dashboard's stop into a graceful stop of the run: the round in

@@ -39,9 +39,12 @@ struct LogState {
     /// The loss of every step logged by this process, in order (tests, the closing summary).
     losses: Vec<f64>,
     last_validation: Option<Map<String, Value>>,
-    /// Per-device parts of the step in progress: (loss, terms, samples).
-    parts: Vec<(f64, Vec<(String, f64)>, usize)>,
+    /// Per-device parts of the step in progress.
+    parts: Vec<StepPart>,
 }
+
+/// One device's share of a step: loss, loss terms, samples.
+type StepPart = (f64, Vec<(String, f64)>, usize);
 
 #[derive(Default)]
 struct Validation {
