@@ -19,11 +19,12 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
+use burn::data::dataloader::DataLoader;
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::AdamConfig;
 use burn::tensor::Device;
 use burn::train::checkpoint::KeepLastNCheckpoints;
-use burn::train::metric::LossMetric;
+use burn::train::metric::{Adaptor, LossInput, LossMetric};
 use burn::train::renderer::default_renderer;
 use burn::train::{ExecutionStrategy, Interrupter, Learner, MultiDeviceOptim, SupervisedTraining};
 use tcod_fusion::TemporalFusion;
@@ -36,7 +37,9 @@ use crate::run_log::RunLog;
 use crate::samples::phi::phi_sample;
 use crate::samples::sources::open_sources;
 use crate::samples::{PhiSample, SampleGenerator, ThetaSample};
-use crate::schedule::{EpochDataset, Fixed, RoundLoader, SampleSchedule, Scheduled, StepCursor};
+use crate::schedule::{
+    EpochDataset, Fixed, PositionedDataset, RoundLoader, SampleSchedule, Scheduled, StepCursor,
+};
 use crate::steps::{PhiLearner, ThetaLearner};
 
 /// The file of the trained weights in `RUN/final/`.
@@ -235,6 +238,22 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
         .map(|v| v.len().div_ceil(batch))
         .unwrap_or(0);
 
+    let context = RunContext {
+        recipe: &recipe,
+        out: &out,
+        rounds,
+        last_round,
+        per_round,
+        total_steps,
+        valid_batches,
+        batcher,
+        interrupter: &interrupter,
+        cursor: &cursor,
+        dashboard: &dashboard,
+        devices: &devices,
+        train_device: &train_device,
+        device: &device,
+    };
     let result = match recipe.network {
         Network::Temporal => {
             let vgg = vgg_path
@@ -253,41 +272,17 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
                 vgg,
                 log: Some(log.clone()),
             };
-            let train_loader = RoundLoader::training(
-                Arc::new(Scheduled {
+            let validation_samples = crate::loader::ThetaDataset::new(
+                validation.clone().unwrap_or_else(|| training.clone()),
+                0,
+            );
+            let trained = context.launch(
+                model,
+                Scheduled {
                     schedule,
                     dataset: ThetaSource(training.clone()),
-                }),
-                Arc::new(batcher),
-                batch,
-                per_round,
-                total_steps,
-                cursor.clone(),
-                train_device.clone(),
-            )
-            .with_devices(shards);
-            let valid_loader = RoundLoader::<ThetaSample, _>::fixed(
-                Arc::new(Fixed(crate::loader::ThetaDataset::new(
-                    validation.clone().unwrap_or_else(|| training.clone()),
-                    0,
-                ))),
-                Arc::new(batcher),
-                batch,
-                valid_batches,
-                device.clone(),
-            );
-            let trained = launch(
-                model,
-                &recipe,
-                &out,
-                rounds,
-                last_round,
-                &interrupter,
-                &cursor,
-                &dashboard,
-                &devices,
-                Arc::new(train_loader),
-                Arc::new(valid_loader),
+                },
+                Fixed(validation_samples),
             )?;
             finish(&trained.0.net, trained.1, &out, Network::Temporal)
         }
@@ -328,44 +323,20 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
                 theta: theta.clone(),
                 inverse_depth: recipe.inverse_depth,
             };
-            let train_loader = RoundLoader::training(
-                Arc::new(Scheduled {
+            let validation_samples = crate::loader::PhiDataset::new(
+                validation.clone().unwrap_or_else(|| training.clone()),
+                0,
+                recipe.data.phi_input,
+                theta.clone(),
+                recipe.inverse_depth,
+            );
+            let trained = context.launch(
+                model,
+                Scheduled {
                     schedule,
                     dataset: phi_source(training.clone()),
-                }),
-                Arc::new(batcher),
-                batch,
-                per_round,
-                total_steps,
-                cursor.clone(),
-                train_device.clone(),
-            )
-            .with_devices(shards);
-            let valid_loader = RoundLoader::<PhiSample, _>::fixed(
-                Arc::new(Fixed(crate::loader::PhiDataset::new(
-                    validation.clone().unwrap_or_else(|| training.clone()),
-                    0,
-                    recipe.data.phi_input,
-                    theta.clone(),
-                    recipe.inverse_depth,
-                ))),
-                Arc::new(batcher),
-                batch,
-                valid_batches,
-                device.clone(),
-            );
-            let trained = launch(
-                model,
-                &recipe,
-                &out,
-                rounds,
-                last_round,
-                &interrupter,
-                &cursor,
-                &dashboard,
-                &devices,
-                Arc::new(train_loader),
-                Arc::new(valid_loader),
+                },
+                Fixed(validation_samples),
             )?;
             finish(&trained.0.net, trained.1, &out, Network::Spatial)
         }
@@ -423,67 +394,105 @@ impl EpochDataset<PhiSample> for PhiSource {
     }
 }
 
+/// The trained module and whether the run was stopped before its end.
 type Trained<M> = (M, bool);
 
-#[allow(clippy::too_many_arguments)]
-fn launch<M>(
-    model: M,
-    recipe: &Recipe,
-    out: &Path,
+/// What both networks' runs share once the run folder is set up.
+struct RunContext<'a> {
+    recipe: &'a Recipe,
+    out: &'a Path,
+    /// burn-train epochs in all (done and to do).
     rounds: usize,
     last_round: Option<usize>,
-    interrupter: &Interrupter,
-    cursor: &StepCursor,
-    dashboard: &Interrupter,
-    devices: &[Device],
-    train_loader: Arc<dyn burn::data::dataloader::DataLoader<<M as burn::train::TrainStep>::Input>>,
-    valid_loader: Arc<
-        dyn burn::data::dataloader::DataLoader<<M as burn::train::InferenceStep>::Input>,
-    >,
-) -> Result<Trained<M>, TrainError>
-where
-    M: burn::train::LearnerModel,
-    <M as burn::train::TrainStep>::Output:
-        burn::train::metric::Adaptor<burn::train::metric::LossInput>,
-    <M as burn::train::InferenceStep>::Output:
-        burn::train::metric::Adaptor<burn::train::metric::LossInput>,
-{
-    let checkpoints = out.join("checkpoints");
-    let checkpointer =
-        |name: &str| AtomicCheckpointer::new(&checkpoints, name).map_err(io(&checkpoints));
-    let mut adam = AdamConfig::new().with_epsilon(1e-8);
-    if recipe.weight_decay > 0.0 {
-        adam = adam.with_weight_decay(Some(WeightDecayConfig::new(recipe.weight_decay as f32)));
-    }
-    let learner = Learner::new(model, adam.init(), recipe.learning_rate);
-    let mut training = SupervisedTraining::new(out, train_loader, valid_loader)
-        .metric_train_numeric(LossMetric::new())
-        .metric_valid_numeric(LossMetric::new())
-        .renderer(renderer(dashboard, last_round))
-        .with_custom_checkpointers(
-            checkpointer("model")?.with_steps(cursor.clone()),
-            checkpointer("optim")?,
-            checkpointer("scheduler")?,
+    per_round: usize,
+    total_steps: usize,
+    valid_batches: usize,
+    batcher: SampleBatcher,
+    interrupter: &'a Interrupter,
+    cursor: &'a StepCursor,
+    dashboard: &'a Interrupter,
+    devices: &'a [Device],
+    train_device: &'a Device,
+    device: &'a Device,
+}
+
+impl RunContext<'_> {
+    /// Runs burn-train on `model` with the training samples behind the run's schedule and a
+    /// fixed validation set.
+    fn launch<M, I, O>(
+        &self,
+        model: M,
+        training: impl PositionedDataset<I> + 'static,
+        validation: impl PositionedDataset<I> + 'static,
+    ) -> Result<Trained<M>, TrainError>
+    where
+        M: burn::train::LearnerModel,
+        M: burn::train::TrainStep<Input = O> + burn::train::InferenceStep<Input = O>,
+        <M as burn::train::TrainStep>::Output: Adaptor<LossInput>,
+        <M as burn::train::InferenceStep>::Output: Adaptor<LossInput>,
+        I: Send + 'static,
+        O: Send + 'static,
+        SampleBatcher: burn::data::dataloader::batcher::Batcher<I, O>,
+    {
+        let recipe = self.recipe;
+        let batch = recipe.batch_size;
+        let train_loader = RoundLoader::training(
+            Arc::new(training),
+            Arc::new(self.batcher),
+            batch,
+            self.per_round,
+            self.total_steps,
+            self.cursor.clone(),
+            self.train_device.clone(),
         )
-        .with_checkpointing_strategy(KeepLastNCheckpoints::new(2))
-        .with_interrupter(interrupter.clone())
-        .num_epochs(rounds);
-    if let Some(round) = last_round {
-        training = training.checkpoint(round);
-    }
-    if devices.len() > 1 {
-        training = training.with_training_strategy(
-            ExecutionStrategy::multi(devices.to_vec(), MultiDeviceOptim::OptimMainDevice).into(),
+        .with_devices(self.devices.len().max(1));
+        let valid_loader = RoundLoader::fixed(
+            Arc::new(validation),
+            Arc::new(self.batcher),
+            batch,
+            self.valid_batches,
+            self.device.clone(),
         );
+        let checkpoints = self.out.join("checkpoints");
+        let checkpointer =
+            |name: &str| AtomicCheckpointer::new(&checkpoints, name).map_err(io(&checkpoints));
+        let mut adam = AdamConfig::new().with_epsilon(1e-8);
+        if recipe.weight_decay > 0.0 {
+            adam = adam.with_weight_decay(Some(WeightDecayConfig::new(recipe.weight_decay as f32)));
+        }
+        let learner = Learner::new(model, adam.init(), recipe.learning_rate);
+        let train_loader: Arc<dyn DataLoader<O>> = Arc::new(train_loader);
+        let valid_loader: Arc<dyn DataLoader<O>> = Arc::new(valid_loader);
+        let mut training = SupervisedTraining::new(self.out, train_loader, valid_loader)
+            .metric_train_numeric(LossMetric::new())
+            .metric_valid_numeric(LossMetric::new())
+            .renderer(renderer(self.dashboard, self.last_round))
+            .with_custom_checkpointers(
+                checkpointer("model")?.with_steps(self.cursor.clone()),
+                checkpointer("optim")?,
+                checkpointer("scheduler")?,
+            )
+            .with_checkpointing_strategy(KeepLastNCheckpoints::new(2))
+            .with_interrupter(self.interrupter.clone())
+            .num_epochs(self.rounds);
+        if let Some(round) = self.last_round {
+            training = training.checkpoint(round);
+        }
+        if self.devices.len() > 1 {
+            training = training.with_training_strategy(
+                ExecutionStrategy::multi(self.devices.to_vec(), MultiDeviceOptim::OptimMainDevice)
+                    .into(),
+            );
+        }
+        let result = training.launch(learner);
+        if let Some(error) = result.error {
+            return Err(TrainError::Failed(error.to_string()));
+        }
+        Ok((
+            result.model,
+            result.interrupted.is_some() || self.cursor.stop_requested(),
+        ))
     }
-    let result = training.launch(learner);
-    if let Some(error) = result.error {
-        return Err(TrainError::Failed(error.to_string()));
-    }
-    Ok((
-        result.model,
-        result.interrupted.is_some() || cursor.stop_requested(),
-    ))
 }
 
 /// burn-train's dashboard in a terminal; one line per round and every 10 s otherwise (burn's
