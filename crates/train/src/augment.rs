@@ -16,6 +16,7 @@
 //! All functions take the caller's RNG, so a seeded RNG makes the augmentation deterministic.
 
 use rand::Rng;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use tcod_geometry::image::{is_valid_depth, Image};
 
@@ -171,39 +172,38 @@ pub struct ColourJitter {
     pub contrast: f32,
     /// `x ↦ l + s·(x − l)` with `l` the Rec.601 luma of the pixel.
     pub saturation: f32,
-    /// HSV hue shift in turns of the colour wheel.
+    /// Hue turn, in turns of the YIQ chroma plane (the luma stays).
     pub hue_shift: f32,
 }
 
 /// Rec.601 luma.
+#[cfg(test)]
 fn luma(rgb: [f32; 3]) -> f32 {
     0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]
 }
 
-/// Rotates the HSV hue of `rgb` by `shift` turns, keeping value (max) and chroma (max − min).
-/// Written without dividing by the value, so it is defined for any real channels.
-fn shift_hue(rgb: [f32; 3], shift: f32) -> [f32; 3] {
-    let [r, g, b] = rgb;
-    let max = r.max(g).max(b);
-    let min = r.min(g).min(b);
-    let chroma = max - min;
-    if chroma <= 0.0 {
-        return rgb;
+/// RGB to YIQ (NTSC): luma Y (Rec.601) and the two chroma axes I, Q.
+const RGB_TO_YIQ: [[f64; 3]; 3] = [
+    [0.299, 0.587, 0.114],
+    [0.596, -0.274, -0.322],
+    [0.211, -0.523, 0.312],
+];
+
+/// The affine map `x ↦ M·x + o` of one colour transform (before the final clamp).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct ColourMap {
+    matrix: [[f32; 3]; 3],
+    offset: [f32; 3],
+}
+
+impl ColourMap {
+    fn apply(&self, rgb: [f32; 3]) -> [f32; 3] {
+        let m = &self.matrix;
+        std::array::from_fn(|r| {
+            (m[r][0] * rgb[0] + m[r][1] * rgb[1] + m[r][2] * rgb[2] + self.offset[r])
+                .clamp(0.0, 1.0)
+        })
     }
-    // Hue in sextants, [0, 6).
-    let hue = if max == r {
-        (g - b) / chroma
-    } else if max == g {
-        (b - r) / chroma + 2.0
-    } else {
-        (r - g) / chroma + 4.0
-    };
-    let hue = (hue + 6.0 * shift).rem_euclid(6.0);
-    let channel = |n: f32| {
-        let k = (n + hue).rem_euclid(6.0);
-        max - chroma * k.min(4.0 - k).clamp(0.0, 1.0)
-    };
-    [channel(5.0), channel(3.0), channel(1.0)]
 }
 
 impl ColourJitter {
@@ -219,21 +219,33 @@ impl ColourJitter {
 
     /// The transform of one RGB pixel.
     pub fn apply_pixel(&self, rgb: [f32; 3]) -> [f32; 3] {
-        let mut p = rgb;
-        if self.brightness != 1.0 {
-            p = p.map(|x| x * self.brightness);
+        self.map().apply(rgb)
+    }
+
+    /// Brightness, contrast, saturation and hue are all linear in the colour, so one affine
+    /// map does all four (the hue turns the chroma plane of YIQ, keeping the luma): a few
+    /// multiply-adds per pixel, where an HSV round trip made the colour jitter the slowest
+    /// step of a 500×500 sample.
+    fn map(&self) -> ColourMap {
+        use tcod_geometry::nalgebra::{Matrix3, Vector3};
+        let identity = Matrix3::<f64>::identity();
+        let brightness = identity * f64::from(self.brightness);
+        let c = f64::from(self.contrast);
+        let contrast = identity * c;
+        let contrast_offset = Vector3::repeat(0.5 * (1.0 - c));
+        let s = f64::from(self.saturation);
+        let luma = Vector3::new(RGB_TO_YIQ[0][0], RGB_TO_YIQ[0][1], RGB_TO_YIQ[0][2]);
+        let saturation = identity * s + Vector3::repeat(1.0 - s) * luma.transpose();
+        let yiq = Matrix3::from_fn(|r, c| RGB_TO_YIQ[r][c]);
+        let (sin, cos) = (std::f64::consts::TAU * f64::from(self.hue_shift)).sin_cos();
+        let turn = Matrix3::new(1.0, 0.0, 0.0, 0.0, cos, -sin, 0.0, sin, cos);
+        let hue = yiq.try_inverse().expect("the YIQ matrix is invertible") * turn * yiq;
+        let linear = hue * saturation * contrast * brightness;
+        let offset = hue * saturation * contrast_offset;
+        ColourMap {
+            matrix: std::array::from_fn(|r| std::array::from_fn(|c| linear[(r, c)] as f32)),
+            offset: std::array::from_fn(|r| offset[r] as f32),
         }
-        if self.contrast != 1.0 {
-            p = p.map(|x| (x - 0.5) * self.contrast + 0.5);
-        }
-        if self.saturation != 1.0 {
-            let l = luma(p);
-            p = p.map(|x| l + self.saturation * (x - l));
-        }
-        if self.hue_shift != 0.0 {
-            p = shift_hue(p, self.hue_shift);
-        }
-        p.map(|x| x.clamp(0.0, 1.0))
     }
 
     /// Applies [`ColourJitter::apply_pixel`] to every pixel of a 3-channel image.
@@ -246,10 +258,19 @@ impl ColourJitter {
             3,
             "colour jitter needs a 3-channel RGB image"
         );
-        for px in rgb.data_mut().chunks_exact_mut(3) {
-            let out = self.apply_pixel([px[0], px[1], px[2]]);
-            px.copy_from_slice(&out);
+        if *self == Self::identity() {
+            return;
         }
+        let map = self.map();
+        let rows = rgb.width() * 3 * ROWS_PER_TASK;
+        rgb.data_mut()
+            .par_chunks_mut(rows.max(3))
+            .for_each(|chunk| {
+                for px in chunk.chunks_exact_mut(3) {
+                    let out = map.apply([px[0], px[1], px[2]]);
+                    px.copy_from_slice(&out);
+                }
+            });
     }
 }
 
@@ -285,14 +306,34 @@ impl SampleAugmentation {
     }
 }
 
-/// Two independent standard normal samples (Box–Muller).
-fn normal_pair(rng: &mut impl Rng) -> (f64, f64) {
-    // u1 in (0, 1] so the logarithm is finite.
-    let u1 = 1.0 - rng.gen::<f64>();
-    let u2: f64 = rng.gen();
-    let radius = (-2.0 * u1.ln()).sqrt();
-    let angle = std::f64::consts::TAU * u2;
-    (radius * angle.cos(), radius * angle.sin())
+/// Image rows per parallel task of the per-pixel augmentations.
+const ROWS_PER_TASK: usize = 16;
+
+/// SplitMix64: the per-block noise generator. A 500×500 RGB crop needs 750,000 normals per
+/// image; ChaCha and f64 Box–Muller made the noise the costliest step of a sample. Each block
+/// of rows gets its own stream from the sample's seed, so the noise does not depend on how the
+/// blocks are scheduled over threads.
+struct NoiseStream(u64);
+
+impl NoiseStream {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// A standard normal, as the Irwin–Hall sum of six uniforms of 10 bits from one 64-bit
+    /// draw, centred and scaled to unit variance: a Gaussian to within a few per mille in the
+    /// body (the two-sided 5 % tail is 4.8 %), bounded at ±3√2. Box–Muller's logarithm and
+    /// sine per pair cost more than everything else in a sample.
+    fn normal(&mut self) -> f32 {
+        let bits = self.next_u64();
+        let sum: u64 = (0..6).map(|i| (bits >> (10 * i)) & 0x3ff).sum();
+        // Each term is (k + 0.5)/1024 for k in 0..1024: mean 1/2, variance ≈ 1/12.
+        ((sum as f32 + 3.0) * (1.0 / 1024.0) - 3.0) * std::f32::consts::SQRT_2
+    }
 }
 
 /// Camera shot noise on one image: with probability `config.shot_noise_probability` (and only
@@ -312,17 +353,22 @@ pub fn add_shot_noise(rgb: &mut Image<f32>, config: &Augmentation, rng: &mut imp
         return;
     }
     let read_variance = read * read;
-    let noisy = |x: f32, n: f64| {
+    let noisy = |x: f32, n: f32| {
         let sigma = (gain * x.max(0.0) + read_variance).sqrt();
-        (x + sigma * n as f32).clamp(0.0, 1.0)
+        (x + sigma * n).clamp(0.0, 1.0)
     };
-    for pair in rgb.data_mut().chunks_mut(2) {
-        let (n0, n1) = normal_pair(rng);
-        pair[0] = noisy(pair[0], n0);
-        if let Some(second) = pair.get_mut(1) {
-            *second = noisy(*second, n1);
-        }
-    }
+    let seed: u64 = rng.gen();
+    // Blocks of whole rows.
+    let block = (rgb.width() * rgb.channels() * ROWS_PER_TASK).max(1);
+    rgb.data_mut()
+        .par_chunks_mut(block)
+        .enumerate()
+        .for_each(|(index, chunk)| {
+            let mut stream = NoiseStream(seed ^ (index as u64).wrapping_mul(0xd1b5_4a32_d192_ed03));
+            for x in chunk.iter_mut() {
+                *x = noisy(*x, stream.normal());
+            }
+        });
 }
 
 /// A crop rectangle: top-left corner `(x, y)` and size, in pixels.
@@ -650,24 +696,27 @@ mod tests {
     }
 
     #[test]
-    fn hue_half_turn_maps_red_to_cyan() {
+    fn hue_half_turn_maps_red_to_cyan_and_keeps_the_luma() {
         let half = ColourJitter {
             hue_shift: 0.5,
             ..ColourJitter::identity()
         };
-        assert_eq!(half.apply_pixel([1.0, 0.0, 0.0]), [0.0, 1.0, 1.0]);
-        assert_eq!(half.apply_pixel([0.0, 1.0, 0.0]), [1.0, 0.0, 1.0]);
-        let third = ColourJitter {
-            hue_shift: 1.0 / 3.0,
+        // Red turned half way round the chroma plane: a cyan (g = b, r clamped to 0).
+        let [r, g, b] = half.apply_pixel([1.0, 0.0, 0.0]);
+        assert!(r == 0.0 && (g - b).abs() < 1e-5 && g > 0.5, "{r} {g} {b}");
+        // Where nothing clamps, any turn keeps the luma.
+        let quarter = ColourJitter {
+            hue_shift: 0.25,
             ..ColourJitter::identity()
         };
-        let g = third.apply_pixel([1.0, 0.0, 0.0]);
-        assert!(
-            (g[0]).abs() < 1e-5 && (g[1] - 1.0).abs() < 1e-5 && g[2].abs() < 1e-5,
-            "{g:?}"
-        );
-        // Greys have no hue and stay put.
-        assert_eq!(half.apply_pixel([0.3, 0.3, 0.3]), [0.3, 0.3, 0.3]);
+        let colour = [0.45, 0.55, 0.5];
+        let turned = quarter.apply_pixel(colour);
+        assert!(turned.iter().all(|v| *v > 0.0 && *v < 1.0), "{turned:?}");
+        assert!((luma(turned) - luma(colour)).abs() < 1e-5);
+        assert!((turned[0] - colour[0]).abs() > 1e-3, "the hue did not move");
+        // Greys have no chroma and stay put.
+        let grey = half.apply_pixel([0.3, 0.3, 0.3]);
+        assert!(grey.iter().all(|v| (v - 0.3).abs() < 1e-6), "{grey:?}");
     }
 
     #[test]
@@ -788,14 +837,9 @@ mod tests {
     }
 
     #[test]
-    fn box_muller_is_standard_normal() {
-        let mut r = rng(22);
-        let values: Vec<f32> = (0..100_000)
-            .flat_map(|_| {
-                let (a, b) = normal_pair(&mut r);
-                [a as f32, b as f32]
-            })
-            .collect();
+    fn noise_normals_are_standard_normal() {
+        let mut stream = NoiseStream(22);
+        let values: Vec<f32> = (0..200_000).map(|_| stream.normal()).collect();
         let (mean, var) = mean_variance(&values);
         assert!(
             mean.abs() < 0.01 && (var - 1.0).abs() < 0.02,

@@ -14,7 +14,7 @@ use burn::data::dataset::{Dataset, DatasetError};
 use burn::tensor::{Device, Tensor, TensorData};
 use tcod_fusion::TemporalFusion;
 use tcod_geometry::{DepthMap, Image};
-use tcod_nets::input::{hwc_to_chw, inverse_depth_map};
+use tcod_nets::input::inverse_depth;
 
 use crate::samples::phi::{phi_sample, PhiInput, PhiSample};
 use crate::samples::{SampleGenerator, ThetaSample};
@@ -117,68 +117,73 @@ pub struct SampleBatcher {
 }
 
 impl SampleBatcher {
-    fn depth_values(&self, depth: &DepthMap) -> Vec<f32> {
-        if self.inverse_depth {
-            inverse_depth_map(depth.data())
-        } else {
-            depth
-                .data()
-                .iter()
-                .map(|&d| {
-                    if tcod_geometry::is_valid_depth(d) {
-                        d
-                    } else {
-                        0.0
-                    }
-                })
-                .collect()
+    /// A depth map as the networks see it, written into `out`.
+    fn write_depth(&self, depth: &DepthMap, out: &mut [f32]) {
+        for (o, &d) in out.iter_mut().zip(depth.data()) {
+            *o = if self.inverse_depth {
+                inverse_depth(d)
+            } else if tcod_geometry::is_valid_depth(d) {
+                d
+            } else {
+                0.0
+            };
         }
     }
 }
 
-/// Writes one `[C, H, W]` plane per sample into a `[B, C, H, W]` tensor.
-fn stack(
-    planes: Vec<Vec<f32>>,
+/// A `[B, C, H, W]` tensor whose sample `b` is written by `fill(item b, its C·H·W values)`:
+/// straight into the tensor's buffer (intermediate per-sample vectors made the batcher cost
+/// half as much as making the sample).
+fn stack<S>(
+    items: &[S],
     channels: usize,
     height: usize,
     width: usize,
     device: &Device,
+    fill: impl Fn(&S, &mut [f32]),
 ) -> Tensor<4> {
-    let batch = planes.len();
-    let data: Vec<f32> = planes.into_iter().flatten().collect();
+    let plane = channels * height * width;
+    let mut data = vec![0.0f32; items.len() * plane];
+    for (item, out) in items.iter().zip(data.chunks_exact_mut(plane)) {
+        fill(item, out);
+    }
     Tensor::from_data(
-        TensorData::new(data, [batch, channels, height, width]),
+        TensorData::new(data, [items.len(), channels, height, width]),
         device,
     )
 }
 
-fn colour_plane(rgb: &Image<f32>) -> Vec<f32> {
-    hwc_to_chw(rgb.data(), rgb.width(), rgb.height(), 3)
+/// Interleaved RGB to planar, into `out`.
+fn write_colour(rgb: &Image<f32>, out: &mut [f32]) {
+    let pixels = rgb.pixel_count();
+    let (r, rest) = out.split_at_mut(pixels);
+    let (g, b) = rest.split_at_mut(pixels);
+    for (i, px) in rgb.data().chunks_exact(3).enumerate() {
+        r[i] = px[0];
+        g[i] = px[1];
+        b[i] = px[2];
+    }
 }
 
-fn mask_plane(valid: &Image<u8>) -> Vec<f32> {
-    valid.data().iter().map(|&v| f32::from(v.min(1))).collect()
+fn write_mask(valid: &Image<u8>, out: &mut [f32]) {
+    for (o, &v) in out.iter_mut().zip(valid.data()) {
+        *o = f32::from(v.min(1));
+    }
 }
 
 impl Batcher<ThetaSample, ThetaBatch> for SampleBatcher {
     fn batch(&self, items: Vec<ThetaSample>, device: &Device) -> ThetaBatch {
         let (width, height) = items[0].gt.size();
-        let one = |f: &dyn Fn(&ThetaSample) -> Vec<f32>, channels| {
-            stack(
-                items.iter().map(f).collect(),
-                channels,
-                height,
-                width,
-                device,
-            )
+        let map = |channels, fill: &dyn Fn(&ThetaSample, &mut [f32])| {
+            stack(&items, channels, height, width, device, fill)
         };
         ThetaBatch {
-            depth: one(&|s| self.depth_values(&s.depth), 1),
-            rgb: one(&|s| colour_plane(&s.rgb), 3),
-            prior_depth: one(&|s| self.depth_values(&s.prior_depth), 1),
-            prior_rgb: one(&|s| colour_plane(&s.prior_rgb), 3),
-            gt: one(&|s| self.depth_values(&s.gt), 1),
-            mask: one(&|s| mask_plane(&s.valid), 1),
+            depth: map(1, &|s, out| self.write_depth(&s.depth, out)),
+            rgb: map(3, &|s, out| write_colour(&s.rgb, out)),
+            prior_depth: map(1, &|s, out| self.write_depth(&s.prior_depth, out)),
+            prior_rgb: map(3, &|s, out| write_colour(&s.prior_rgb, out)),
+            gt: map(1, &|s, out| self.write_depth(&s.gt, out)),
+            mask: map(1, &|s, out| write_mask(&s.valid, out)),
         }
     }
 }
@@ -186,20 +191,14 @@ impl Batcher<ThetaSample, ThetaBatch> for SampleBatcher {
 impl Batcher<PhiSample, PhiBatch> for SampleBatcher {
     fn batch(&self, items: Vec<PhiSample>, device: &Device) -> PhiBatch {
         let (width, height) = items[0].gt.size();
-        let one = |f: &dyn Fn(&PhiSample) -> Vec<f32>, channels| {
-            stack(
-                items.iter().map(f).collect(),
-                channels,
-                height,
-                width,
-                device,
-            )
+        let map = |channels, fill: &dyn Fn(&PhiSample, &mut [f32])| {
+            stack(&items, channels, height, width, device, fill)
         };
         PhiBatch {
-            depth: one(&|s| self.depth_values(&s.depth), 1),
-            rgb: one(&|s| colour_plane(&s.rgb), 3),
-            gt: one(&|s| self.depth_values(&s.gt), 1),
-            mask: one(&|s| mask_plane(&s.valid), 1),
+            depth: map(1, &|s, out| self.write_depth(&s.depth, out)),
+            rgb: map(3, &|s, out| write_colour(&s.rgb, out)),
+            gt: map(1, &|s, out| self.write_depth(&s.gt, out)),
+            mask: map(1, &|s, out| write_mask(&s.valid, out)),
         }
     }
 }

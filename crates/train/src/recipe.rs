@@ -77,7 +77,8 @@ pub struct DataConfig {
     pub phi_input: PhiInput,
     /// Loader threads making samples ahead of the training step.
     pub workers: usize,
-    /// Decoded frames kept per sequence (each serves up to 2·max_frame_offset samples).
+    /// Decoded (or rendered) frames kept in memory, for all sequences together (about 6 MB a
+    /// frame at 960×540, 0.2 MB at 160×128); each frame serves several samples.
     pub cache_frames: usize,
 }
 
@@ -89,7 +90,7 @@ impl Default for DataConfig {
             synthetic: None,
             phi_input: PhiInput::Fused,
             workers: 2,
-            cache_frames: 32,
+            cache_frames: 64,
         }
     }
 }

@@ -10,7 +10,7 @@ use tcod_data::{DepthFormat, FrameData, SequenceWriter};
 use tcod_nets::input::inverse_depth;
 use tcod_train::augment::Augmentation;
 use tcod_train::loader::{theta_loader, LoaderOptions};
-use tcod_train::samples::source::{NativeSource, SequenceSource};
+use tcod_train::samples::source::{FrameCache, NativeSource, SequenceSource};
 use tcod_train::samples::{SampleGenerator, SampleSettings};
 
 const MOTION: Motion = Motion {
@@ -156,7 +156,7 @@ fn write_native(dir: &std::path::Path, scene: &AnalyticScene) {
             .write_frame(FrameData {
                 name: &name,
                 pose: frame.pose,
-                rgb: &frame.rgb,
+                rgb: &frame.rgb.map(|&v| f32::from(v) / 255.0),
                 depth: &frame.depth,
                 gt: Some(&frame.gt),
                 flow: None,
@@ -172,24 +172,20 @@ fn native_sequences_give_the_samples_of_their_frames_and_name_a_missing_file() {
     let dir = tempfile::tempdir().unwrap();
     let scene = AnalyticScene::new(96, 64, 6, MOTION);
     write_native(dir.path(), &scene);
-    let native = NativeSource::open(dir.path(), 4).unwrap();
-    // The frames read back as written (8-bit colour: within half a step).
+    let native = NativeSource::open(dir.path(), FrameCache::new(4)).unwrap();
+    // The frames read back as written.
     let (from_disk, in_memory) = (native.frame(2).unwrap(), scene.frame(2).unwrap());
     assert_eq!(from_disk.gt, in_memory.gt);
     assert_eq!(from_disk.pose, in_memory.pose);
-    let colour_error = from_disk
-        .rgb
-        .data()
-        .iter()
-        .zip(in_memory.rgb.data())
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
-    assert!(colour_error <= 0.5 / 255.0 + 1e-6, "{colour_error}");
+    assert_eq!(from_disk.rgb, in_memory.rgb);
 
     // A file that disappears after the check comes out of the loader as an error naming it.
     let generator = Arc::new(
         SampleGenerator::new(
-            vec![Arc::new(NativeSource::open(dir.path(), 0).unwrap()) as Arc<dyn SequenceSource>],
+            vec![
+                Arc::new(NativeSource::open(dir.path(), FrameCache::new(0)).unwrap())
+                    as Arc<dyn SequenceSource>,
+            ],
             settings(),
         )
         .unwrap(),
@@ -220,7 +216,7 @@ fn a_sequence_without_ground_truth_is_refused_by_name() {
             .write_frame(FrameData {
                 name: &name,
                 pose: frame.pose,
-                rgb: &frame.rgb,
+                rgb: &frame.rgb.map(|&v| f32::from(v) / 255.0),
                 depth: &frame.depth,
                 gt: None,
                 flow: None,
@@ -229,7 +225,10 @@ fn a_sequence_without_ground_truth_is_refused_by_name() {
             .unwrap();
     }
     writer.finish().unwrap();
-    let err = NativeSource::open(dir.path(), 0).err().unwrap().to_string();
+    let err = NativeSource::open(dir.path(), FrameCache::new(0))
+        .err()
+        .unwrap()
+        .to_string();
     assert!(
         err.contains("gt/") && err.contains(&dir.path().display().to_string()),
         "{err}"

@@ -120,7 +120,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "--save".as_ref(),
             "npy,ply,vis".as_ref(),
         ])?;
-        let input_depth = dir.join("depth");
         let fused_depth = output.join("depth");
         let picture = epi.join(Path::new(name).with_extension("png"));
         let row = epi_row(&args.size).to_string();
@@ -129,8 +128,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "eval".as_ref(),
             "--sequence".as_ref(),
             dir.as_os_str(),
-            "--pred".as_ref(),
-            input_depth.as_os_str(),
+            // No --pred: the first row is the sequence's input estimate, and the EPI picture's
+            // output panel shows the first --compare folder, the fused depth.
             "--compare".as_ref(),
             fused_depth.as_os_str(),
             "--epi-row".as_ref(),

@@ -19,8 +19,9 @@ use super::SampleError;
 pub struct TrainingFrame {
     /// World-to-camera.
     pub pose: Pose,
-    /// RGB in [0, 1].
-    pub rgb: Image<f32>,
+    /// 8-bit RGB as recorded: a quarter of the memory of floats, converted only where a
+    /// sample uses it.
+    pub rgb: Image<u8>,
     /// The estimated depth `d_t`, metres, 0 = invalid.
     pub depth: DepthMap,
     /// Ground-truth depth `g_t`, metres, 0 = invalid.
@@ -39,48 +40,60 @@ pub trait SequenceSource: Send + Sync {
     fn frame(&self, index: usize) -> Result<Arc<TrainingFrame>, SampleError>;
 }
 
-/// A small least-recently-used cache of decoded frames, shared by the loader's workers: each
-/// frame serves as `t` and as `t − k` of up to 15 samples, so decoding it once pays.
+/// A least-recently-used cache of decoded (or rendered) frames, one for all the sources of a
+/// run so that its size is a memory budget whatever the number of sequences (about 6 MB a
+/// frame at 960×540). Each frame serves as `t` and as `t − k` of several samples, so
+/// keeping it pays; the loader's workers share it.
 pub struct FrameCache {
     capacity: usize,
-    entries: Mutex<VecDeque<(usize, Arc<TrainingFrame>)>>,
+    entries: Mutex<VecDeque<(FrameKey, Arc<TrainingFrame>)>>,
 }
 
+/// `(source, frame)`; sources take their number from [`FrameCache::new_source`].
+type FrameKey = (usize, usize);
+
 impl FrameCache {
-    pub fn new(capacity: usize) -> Self {
-        Self {
+    /// A cache of at most `capacity` frames (0: none).
+    pub fn new(capacity: usize) -> Arc<Self> {
+        Arc::new(Self {
             capacity,
-            entries: Mutex::new(VecDeque::with_capacity(capacity)),
-        }
+            entries: Mutex::new(VecDeque::with_capacity(capacity.min(4096))),
+        })
+    }
+
+    /// A number for a new source's frames.
+    pub fn new_source(&self) -> usize {
+        static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
     }
 
     /// The cached frame, or `load()`'s result, which is then cached. Two workers asking for the
     /// same frame at once may both load it; the cache keeps one.
     pub fn get_or_load(
         &self,
-        index: usize,
+        key: FrameKey,
         load: impl FnOnce() -> Result<TrainingFrame, SampleError>,
     ) -> Result<Arc<TrainingFrame>, SampleError> {
         if self.capacity == 0 {
             return load().map(Arc::new);
         }
-        if let Some(frame) = self.lookup(index) {
+        if let Some(frame) = self.lookup(key) {
             return Ok(frame);
         }
         let frame = Arc::new(load()?);
         let mut entries = self.entries.lock().unwrap_or_else(|e| e.into_inner());
-        if !entries.iter().any(|(i, _)| *i == index) {
+        if !entries.iter().any(|(k, _)| *k == key) {
             if entries.len() == self.capacity {
                 entries.pop_front();
             }
-            entries.push_back((index, frame.clone()));
+            entries.push_back((key, frame.clone()));
         }
         Ok(frame)
     }
 
-    fn lookup(&self, index: usize) -> Option<Arc<TrainingFrame>> {
+    fn lookup(&self, key: FrameKey) -> Option<Arc<TrainingFrame>> {
         let mut entries = self.entries.lock().unwrap_or_else(|e| e.into_inner());
-        let position = entries.iter().position(|(i, _)| *i == index)?;
+        let position = entries.iter().position(|(k, _)| *k == key)?;
         let entry = entries.remove(position)?;
         let frame = entry.1.clone();
         entries.push_back(entry);
@@ -92,12 +105,14 @@ impl FrameCache {
 pub struct NativeSource {
     name: String,
     sequence: Sequence,
-    cache: FrameCache,
+    cache: Arc<FrameCache>,
+    id: usize,
 }
 
 impl NativeSource {
-    /// Opens `dir`, checks that it has ground truth and that every frame file is there.
-    pub fn open(dir: &Path, cache_frames: usize) -> Result<Self, SampleError> {
+    /// Opens `dir`, checks that it has ground truth and that every frame file is there; its
+    /// frames are kept in `cache`.
+    pub fn open(dir: &Path, cache: Arc<FrameCache>) -> Result<Self, SampleError> {
         let sequence = Sequence::open(dir)?;
         if !sequence.has_gt() {
             return Err(SampleError::Source {
@@ -116,7 +131,8 @@ impl NativeSource {
         Ok(Self {
             name: dir.display().to_string(),
             sequence,
-            cache: FrameCache::new(cache_frames),
+            id: cache.new_source(),
+            cache,
         })
     }
 }
@@ -139,7 +155,7 @@ impl SequenceSource for NativeSource {
     }
 
     fn frame(&self, index: usize) -> Result<Arc<TrainingFrame>, SampleError> {
-        self.cache.get_or_load(index, || {
+        self.cache.get_or_load((self.id, index), || {
             let sequence = &self.sequence;
             let gt = sequence
                 .read_gt(index)?
@@ -149,7 +165,7 @@ impl SequenceSource for NativeSource {
                 })?;
             Ok(TrainingFrame {
                 pose: *sequence.pose(index),
-                rgb: sequence.read_rgb(index)?,
+                rgb: sequence.read_rgb8(index)?,
                 depth: sequence.read_depth(index)?,
                 gt,
             })
@@ -163,18 +179,20 @@ impl SequenceSource for NativeSource {
 pub struct SyntheticSource {
     plan: SequencePlan,
     options: SynthOptions,
-    cache: FrameCache,
+    cache: Arc<FrameCache>,
+    id: usize,
 }
 
 impl SyntheticSource {
     /// Every sequence (left cameras, and right ones with `stereo`) that `options` describe.
-    pub fn all(options: &SynthOptions, cache_frames: usize) -> Vec<Self> {
+    pub fn all(options: &SynthOptions, cache: &Arc<FrameCache>) -> Vec<Self> {
         plan_sequences(options)
             .into_iter()
             .map(|plan| Self {
                 plan,
                 options: options.clone(),
-                cache: FrameCache::new(cache_frames),
+                id: cache.new_source(),
+                cache: cache.clone(),
             })
             .collect()
     }
@@ -204,7 +222,7 @@ impl SequenceSource for SyntheticSource {
                 reason: format!("has no frame {index}"),
             });
         }
-        self.cache.get_or_load(index, || {
+        self.cache.get_or_load((self.id, index), || {
             let plan = &self.plan;
             let render = render_frame(
                 &plan.scene,
@@ -220,7 +238,7 @@ impl SequenceSource for SyntheticSource {
             let depth = self.options.estimator.simulate(&render.depth, seed);
             Ok(TrainingFrame {
                 pose: render.pose,
-                rgb: render.rgb.map(|&v| f32::from(v) / 255.0),
+                rgb: render.rgb,
                 depth,
                 gt: render.depth,
             })

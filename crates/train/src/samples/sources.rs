@@ -7,7 +7,9 @@ use tcod_data::synth::estimator::Estimator;
 use tcod_data::synth::generate::{Preset, SynthOptions};
 use tcod_data::synth::render::RenderSettings;
 
-use super::source::{expand_sequence_paths, NativeSource, SequenceSource, SyntheticSource};
+use super::source::{
+    expand_sequence_paths, FrameCache, NativeSource, SequenceSource, SyntheticSource,
+};
 use super::SampleError;
 use crate::recipe::{DataConfig, SyntheticData};
 
@@ -32,12 +34,13 @@ pub fn open_sources(data: &DataConfig) -> Result<Sources, SampleError> {
             shared.display()
         )));
     }
+    // One frame cache for all the run's sequences: `cache_frames` is a memory budget.
+    let cache = FrameCache::new(data.cache_frames);
     let open = |paths: Vec<PathBuf>| -> Result<Vec<Arc<dyn SequenceSource>>, SampleError> {
         paths
             .iter()
             .map(|p| {
-                NativeSource::open(p, data.cache_frames)
-                    .map(|s| Arc::new(s) as Arc<dyn SequenceSource>)
+                NativeSource::open(p, cache.clone()).map(|s| Arc::new(s) as Arc<dyn SequenceSource>)
             })
             .collect()
     };
@@ -46,7 +49,7 @@ pub fn open_sources(data: &DataConfig) -> Result<Sources, SampleError> {
         validation: open(validation_paths)?,
     };
     if let Some(synthetic) = &data.synthetic {
-        let (training, validation) = synthetic_sources(synthetic, data.cache_frames)?;
+        let (training, validation) = synthetic_sources(synthetic, &cache)?;
         sources.training.extend(training);
         sources.validation.extend(validation);
     }
@@ -66,7 +69,7 @@ type SourceList = Vec<Arc<dyn SequenceSource>>;
 /// (different scenes of the same seed space).
 pub fn synthetic_sources(
     synthetic: &SyntheticData,
-    cache_frames: usize,
+    cache: &Arc<FrameCache>,
 ) -> Result<(SourceList, SourceList), SampleError> {
     synthetic.validate().map_err(SampleError::Config)?;
     let preset = Preset::from_name(&synthetic.preset).expect("validated");
@@ -80,7 +83,7 @@ pub fn synthetic_sources(
         render: RenderSettings::default(),
         ..SynthOptions::from_preset(preset)
     };
-    let mut all = SyntheticSource::all(&options, cache_frames)
+    let mut all = SyntheticSource::all(&options, cache)
         .into_iter()
         .map(|s| Arc::new(s) as Arc<dyn SequenceSource>);
     let training = all.by_ref().take(synthetic.sequences).collect();

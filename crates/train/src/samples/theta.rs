@@ -7,7 +7,7 @@ use rand::Rng;
 use serde::Serialize;
 use tcod_geometry::{is_valid_depth, DepthMap, Image};
 
-use super::reproject::{reproject, SourcePoints, View};
+use super::reproject::{reproject, with_source_points, View};
 use super::source::SequenceSource;
 use super::{sample_rng, SampleError, SampleSettings};
 use crate::augment::{self, ColourJitter, CropWindow, SampleAugmentation};
@@ -181,21 +181,28 @@ impl SampleGenerator {
         let earlier = source.frame((t as i64 - k) as usize)?;
         let loaded = Instant::now();
         let intrinsics = source.intrinsics();
-        let points =
-            SourcePoints::from_frame(&earlier.gt, &earlier.rgb, &intrinsics, &earlier.pose);
-        let projected = Instant::now();
         let view = View {
             intrinsics: intrinsics.cropped(window.x, window.y),
             pose: current.pose,
             width: window.width,
             height: window.height,
         };
-        let prior = reproject(&points, &view, &settings.fusion)?;
+        let mut projected = loaded;
+        let prior = with_source_points(
+            &earlier.gt,
+            &earlier.rgb,
+            &intrinsics,
+            &earlier.pose,
+            |points| {
+                projected = Instant::now();
+                reproject(points, &view, &settings.fusion)
+            },
+        )?;
         let splatted = Instant::now();
 
         let mut sample = ThetaSample {
             depth: augment::crop(&current.depth, window),
-            rgb: augment::crop(&current.rgb, window),
+            rgb: augment::crop(&current.rgb, window).map(|&v| f32::from(v) / 255.0),
             prior_depth: prior.depth,
             prior_rgb: prior.colour,
             gt: augment::crop(&current.gt, window),
@@ -251,13 +258,9 @@ fn offsets(t: usize, frame_count: usize, [min, max]: [usize; 2]) -> Vec<i64> {
 }
 
 fn clear_empty(colour: &mut Image<f32>, depth: &DepthMap) {
-    let width = depth.width();
-    for (i, &d) in depth.data().iter().enumerate() {
+    for (px, &d) in colour.data_mut().chunks_exact_mut(3).zip(depth.data()) {
         if !is_valid_depth(d) {
-            colour
-                .pixel_mut(i % width, i / width)
-                .iter_mut()
-                .for_each(|v| *v = 0.0);
+            px.fill(0.0);
         }
     }
 }

@@ -140,7 +140,7 @@ impl SequenceSource for AnalyticScene {
         let depth = gt.map(|&d| d * 1.02);
         Ok(Arc::new(TrainingFrame {
             pose: self.pose(index),
-            rgb,
+            rgb: rgb.map(|&v| (v * 255.0).round().clamp(0.0, 255.0) as u8),
             depth,
             gt,
         }))

@@ -11,7 +11,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use tcod_data::synth::generate::{generate, Preset, SynthOptions};
 use tcod_data::synth::render::RenderSettings;
 use tcod_train::loader::{theta_loader, LoaderOptions};
-use tcod_train::samples::source::{NativeSource, SequenceSource};
+use tcod_train::samples::source::{FrameCache, NativeSource, SequenceSource};
 use tcod_train::samples::{SampleGenerator, SampleTimings};
 use tcod_train::Recipe;
 
@@ -81,8 +81,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 .context("no sequence was written")?
         }
     };
-    let source: Arc<dyn SequenceSource> =
-        Arc::new(NativeSource::open(&sequence_dir, args.cache_frames)?);
+    let source: Arc<dyn SequenceSource> = Arc::new(NativeSource::open(
+        &sequence_dir,
+        FrameCache::new(args.cache_frames),
+    )?);
     let (frame_width, frame_height) = source.size();
     let mut recipe = Recipe::paper_temporal();
     recipe.crop = [crop_height, crop_width];
