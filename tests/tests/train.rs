@@ -130,6 +130,7 @@ fn trained_run_folders_export_to_a_bundle() {
         "{config}"
     );
 
+    let theta_before = std::fs::read(temporal_run.join("final/temporal.safetensors")).unwrap();
     run_ok(&[
         "train",
         "spatial",
@@ -140,6 +141,12 @@ fn trained_run_folders_export_to_a_bundle() {
         "--temporal",
         temporal_run.to_str().unwrap(),
     ]);
+    // Φ trains on d_f of the frozen Θ: Θ's weights are untouched.
+    let theta_after = std::fs::read(temporal_run.join("final/temporal.safetensors")).unwrap();
+    assert!(
+        theta_before == theta_after,
+        "training Φ changed Θ's weights"
+    );
     let bundle = dir.path().join("bundle");
     run_ok(&[
         "export",
@@ -151,6 +158,35 @@ fn trained_run_folders_export_to_a_bundle() {
         bundle.to_str().unwrap(),
     ]);
     assert!(bundle.join("manifest.json").is_file());
+
+    // The bundle of trained weights runs the online fusion.
+    let synth = dir.path().join("synth");
+    run_ok(&[
+        "synth",
+        "--preset",
+        "eval",
+        "--sequences",
+        "1",
+        "--frames",
+        "3",
+        "--size",
+        "48x32",
+        "--out",
+        synth.to_str().unwrap(),
+    ]);
+    let fused = dir.path().join("fused");
+    run_ok(&[
+        "infer",
+        "--input",
+        synth.join("eval_0000").to_str().unwrap(),
+        "--model",
+        bundle.to_str().unwrap(),
+        "--output",
+        fused.to_str().unwrap(),
+        "--save",
+        "npy",
+    ]);
+    assert_eq!(std::fs::read_dir(fused.join("depth")).unwrap().count(), 3);
 
     // The wrong network's recipe is refused by name.
     let output = tcod(&[

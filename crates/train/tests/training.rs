@@ -261,3 +261,33 @@ fn two_devices_split_each_step_like_a_double_batch() {
         "first step: two devices {a}, one device {b}"
     );
 }
+
+/// A checkpoint write killed midway leaves a partial file and no step record: the run resumes
+/// from the previous complete checkpoint, and reproduces the uninterrupted run from there.
+#[test]
+fn a_checkpoint_killed_midway_leaves_the_previous_one_to_resume_from() {
+    let recipe = tiny(Network::Temporal, false);
+    let whole = tempfile::tempdir().unwrap();
+    let uninterrupted = run(&recipe, whole.path(), false).unwrap();
+
+    let broken = tempfile::tempdir().unwrap();
+    copy_dir(whole.path(), broken.path());
+    let checkpoints = broken.path().join("checkpoints");
+    // Round 2's model record was being written when the process died.
+    std::fs::remove_file(checkpoints.join("model-2.bpk")).unwrap();
+    std::fs::remove_file(checkpoints.join("steps-2.json")).unwrap();
+    std::fs::write(checkpoints.join(".model-2.bpk.partial"), b"half a record").unwrap();
+    std::fs::remove_dir_all(broken.path().join("final")).unwrap();
+    assert_eq!(
+        tcod_train::checkpoint::complete_rounds(&checkpoints),
+        vec![1]
+    );
+    let resumed = run(&recipe, broken.path(), true).unwrap();
+    assert_eq!(resumed.resumed_from_step, 3);
+    for (a, b) in resumed.losses.iter().zip(&uninterrupted.losses[3..]) {
+        assert!(
+            (a - b).abs() <= 1e-6 * b.abs().max(1.0),
+            "resumed {a} vs {b}"
+        );
+    }
+}

@@ -49,7 +49,7 @@ thread_local! {
 }
 
 /// Runs `f` on the points of `depth`/`rgb` (see [`SourcePoints::from_frame`]) built in this
-/// thread's reused buffer.
+/// thread's reused buffer (or a fresh one when that buffer is in use further up the stack).
 pub fn with_source_points<R>(
     depth: &DepthMap,
     rgb: &Image<u8>,
@@ -57,10 +57,14 @@ pub fn with_source_points<R>(
     pose: &Pose,
     f: impl FnOnce(&SourcePoints) -> R,
 ) -> R {
-    POOL.with(|pool| {
-        let mut points = pool.borrow_mut();
-        points.fill(depth, rgb, intrinsics, pose);
-        f(&points)
+    POOL.with(|pool| match pool.try_borrow_mut() {
+        Ok(mut points) => {
+            points.fill(depth, rgb, intrinsics, pose);
+            f(&points)
+        }
+        // A rayon task of another sample stolen by this thread inside `f` (the splat is
+        // parallel) finds the buffer in use: it builds its own.
+        Err(_) => f(&SourcePoints::from_frame(depth, rgb, intrinsics, pose)),
     })
 }
 
