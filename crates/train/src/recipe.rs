@@ -148,6 +148,9 @@ pub struct Recipe {
     /// Steps between checkpoints (and validations): burn-train's "epoch" is one such round.
     #[serde(default = "default_checkpoint_every")]
     pub checkpoint_every: usize,
+    /// Steps per line of `log.jsonl` (each line holds the means over its steps).
+    #[serde(default = "default_log_every")]
+    pub log_every: usize,
     /// Largest frame offset `k` of the reprojected prior (`k ∈ [−max, max] \ {0}`).
     #[serde(default = "default_max_frame_offset")]
     pub max_frame_offset: usize,
@@ -184,6 +187,10 @@ fn default_max_frame_offset() -> usize {
 
 fn default_checkpoint_every() -> usize {
     500
+}
+
+fn default_log_every() -> usize {
+    1
 }
 
 fn default_min_frame_offset() -> usize {
@@ -225,6 +232,7 @@ impl Recipe {
             epochs: 5,
             steps: None,
             checkpoint_every: 500,
+            log_every: 1,
             max_frame_offset: 7,
             min_frame_offset: 1,
             seed: 0,
@@ -296,8 +304,8 @@ impl Recipe {
         if self.batch_size == 0 || self.epochs == 0 {
             return Err("batch_size and epochs must be at least 1".into());
         }
-        if self.steps == Some(0) || self.checkpoint_every == 0 {
-            return Err("steps and checkpoint_every must be at least 1".into());
+        if self.steps == Some(0) || self.checkpoint_every == 0 || self.log_every == 0 {
+            return Err("steps, checkpoint_every and log_every must be at least 1".into());
         }
         if self.crop.iter().any(|&c| c < 16) {
             return Err(format!(

@@ -118,6 +118,8 @@ pub struct TrainSummary {
     pub steps: usize,
     /// The losses of the steps run by this call, in order.
     pub losses: Vec<f64>,
+    /// The losses of the lines `log.jsonl` got from this call (means over `log_every` steps).
+    pub logged_losses: Vec<f64>,
     pub validation: Option<serde_json::Map<String, serde_json::Value>>,
     pub final_weights: Option<PathBuf>,
     pub interrupted: bool,
@@ -217,7 +219,8 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
             recipe.batch_size,
         )
         .map_err(io(&out.join("log.jsonl")))?
-        .with_devices(shards),
+        .with_devices(shards)
+        .with_log_every(recipe.log_every),
     );
 
     device.seed(recipe.seed);
@@ -347,6 +350,7 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
     Ok(TrainSummary {
         steps: log.steps(),
         losses: log.losses(),
+        logged_losses: log.logged_losses(),
         validation: log.last_validation(),
         final_weights: final_path,
         interrupted,

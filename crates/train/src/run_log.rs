@@ -1,6 +1,7 @@
-//! `log.jsonl` of a run: one JSON object per optimiser step (`step`, `epoch`, `loss`, each loss
-//! term, `lr`, `samples_per_s`) and one per validation (`val_loss`, `val_l1_fused`,
-//! `val_l1_depth`, `val_l1_prior`).
+//! `log.jsonl` of a run: one JSON object per logged step (`step`, `epoch`, `loss`, each loss
+//! term, `lr`, `samples_per_s`; every `log_every` steps, the means over those steps, since the
+//! loss of one augmented batch varies several-fold) and one per validation (`val_loss`,
+//! `val_l1_fused`, `val_l1_depth`, `val_l1_prior`).
 //!
 //! burn-train's metric loggers write per-epoch files keyed by its own metric names; the run's
 //! contract is this one line-per-step file, so the training steps report here directly (a
@@ -23,6 +24,8 @@ pub struct RunLog {
     batch_size: usize,
     /// Devices of a data-parallel run: each optimiser step is one call per device.
     devices: usize,
+    /// Steps per logged line.
+    log_every: usize,
 }
 
 impl std::fmt::Debug for RunLog {
@@ -41,6 +44,10 @@ struct LogState {
     last_validation: Option<Map<String, Value>>,
     /// Per-device parts of the step in progress.
     parts: Vec<StepPart>,
+    /// Steps since the last logged line: (loss, terms, samples).
+    pending: Vec<StepPart>,
+    /// The losses of the lines this process logged.
+    logged_losses: Vec<f64>,
 }
 
 /// One device's share of a step: loss, loss terms, samples.
@@ -91,12 +98,21 @@ impl RunLog {
                 losses: Vec::new(),
                 last_validation: None,
                 parts: Vec::new(),
+                pending: Vec::new(),
+                logged_losses: Vec::new(),
             }),
             learning_rate,
             samples_per_epoch: samples_per_epoch.max(1),
             batch_size,
             devices: 1,
+            log_every: 1,
         })
+    }
+
+    /// One line per `steps` steps, with the means over them.
+    pub fn with_log_every(mut self, steps: usize) -> Self {
+        self.log_every = steps.max(1);
+        self
     }
 
     /// A data-parallel run on `devices` devices: one line per optimiser step, the means of the
@@ -117,6 +133,10 @@ impl RunLog {
     /// One optimiser step: `terms` are `(name, value)` of the loss terms.
     pub fn step(&self, loss: f64, terms: &[(&str, f64)], batch: usize) {
         let mut state = self.lock();
+        if state.validation.weight > 0.0 {
+            // Keep the file in step order: the steps before the validation come first.
+            self.write_pending(&mut state);
+        }
         flush_validation(&mut state);
         state.parts.push((
             loss,
@@ -127,25 +147,27 @@ impl RunLog {
             return;
         }
         let parts = std::mem::take(&mut state.parts);
-        let n = parts.len() as f64;
-        let loss = parts.iter().map(|p| p.0).sum::<f64>() / n;
-        let batch: usize = parts.iter().map(|p| p.2).sum();
-        let terms: Vec<(String, f64)> = parts[0]
-            .1
-            .iter()
-            .enumerate()
-            .map(|(i, (name, _))| {
-                (
-                    name.clone(),
-                    parts.iter().map(|p| p.1[i].1).sum::<f64>() / n,
-                )
-            })
-            .collect();
+        let (loss, terms, batch) = mean_of(&parts);
         state.step += 1;
+        state.losses.push(loss);
+        state.pending.push((loss, terms, batch));
+        if state.step % self.log_every == 0 {
+            self.write_pending(&mut state);
+        }
+    }
+
+    /// The line of the steps since the last one (means), if any.
+    fn write_pending(&self, state: &mut LogState) {
+        if state.pending.is_empty() {
+            return;
+        }
+        let pending = std::mem::take(&mut state.pending);
+        let (loss, terms, _) = mean_of(&pending);
+        let samples: usize = pending.iter().map(|p| p.2).sum();
         let now = Instant::now();
         let samples_per_s = state
             .last_step_at
-            .map(|t| batch as f64 / (now - t).as_secs_f64().max(1e-9));
+            .map(|t| samples as f64 / (now - t).as_secs_f64().max(1e-9));
         state.last_step_at = Some(now);
         let epoch = (state.step - 1) * self.batch_size * self.devices / self.samples_per_epoch;
         let mut line = Map::new();
@@ -160,8 +182,8 @@ impl RunLog {
             "samples_per_s".into(),
             samples_per_s.map(number).unwrap_or(Value::Null),
         );
-        state.losses.push(loss);
-        write_line(&mut state, line);
+        state.logged_losses.push(loss);
+        write_line(state, line);
     }
 
     /// One validation batch of `weight` samples.
@@ -177,9 +199,10 @@ impl RunLog {
         validation.weight += weight;
     }
 
-    /// Writes a pending validation and flushes the file.
+    /// Writes the steps and the validation still pending and flushes the file.
     pub fn finish(&self) {
         let mut state = self.lock();
+        self.write_pending(&mut state);
         flush_validation(&mut state);
         if let Some(file) = state.file.as_mut() {
             let _ = file.flush();
@@ -191,15 +214,39 @@ impl RunLog {
         self.lock().step
     }
 
-    /// The losses this process logged.
+    /// The loss of every step this process ran.
     pub fn losses(&self) -> Vec<f64> {
         self.lock().losses.clone()
+    }
+
+    /// The losses of the lines this process wrote (means over `log_every` steps).
+    pub fn logged_losses(&self) -> Vec<f64> {
+        self.lock().logged_losses.clone()
     }
 
     /// The last validation line written.
     pub fn last_validation(&self) -> Option<Map<String, Value>> {
         self.lock().last_validation.clone()
     }
+}
+
+/// Mean loss and terms, and the total samples, of several parts (devices or steps).
+fn mean_of(parts: &[StepPart]) -> StepPart {
+    let n = parts.len() as f64;
+    let loss = parts.iter().map(|p| p.0).sum::<f64>() / n;
+    let samples = parts.iter().map(|p| p.2).sum();
+    let terms = parts[0]
+        .1
+        .iter()
+        .enumerate()
+        .map(|(i, (name, _))| {
+            (
+                name.clone(),
+                parts.iter().map(|p| p.1[i].1).sum::<f64>() / n,
+            )
+        })
+        .collect();
+    (loss, terms, samples)
 }
 
 fn number(value: f64) -> Value {
@@ -227,5 +274,54 @@ fn write_line(state: &mut LogState, line: Map<String, Value>) {
         let text = Value::Object(line).to_string();
         // A full disk must not kill a run mid-step; the checkpoint is what matters.
         let _ = writeln!(file, "{text}").and_then(|_| file.flush());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lines(path: &Path) -> Vec<Value> {
+        std::fs::read_to_string(path)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn lines_hold_the_means_of_their_steps_in_step_order() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("log.jsonl");
+        let log = RunLog::open(&path, 0, 1e-3, 100, 2)
+            .unwrap()
+            .with_log_every(3);
+        for step in 1..=5 {
+            log.step(step as f64, &[("l1", 10.0 * step as f64)], 2);
+        }
+        log.validation(&[("val_loss", 0.5)], 2.0);
+        log.step(6.0, &[("l1", 60.0)], 2);
+        log.finish();
+        let lines = lines(&path);
+        // Steps 1–3, then 4–5 before the validation at step 5, then step 6.
+        assert_eq!(lines.len(), 4, "{lines:?}");
+        assert_eq!(lines[0]["step"], 3);
+        assert_eq!(lines[0]["loss"], 2.0);
+        assert_eq!(lines[0]["l1"], 20.0);
+        assert_eq!(lines[1]["step"], 5);
+        assert_eq!(lines[1]["loss"], 4.5);
+        assert_eq!(lines[2]["val_loss"], 0.5);
+        assert_eq!(lines[3]["step"], 6);
+        assert_eq!(log.losses(), vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        assert_eq!(log.logged_losses(), vec![2.0, 4.5, 6.0]);
+
+        // Resuming at step 3 drops the later lines.
+        let resumed = RunLog::open(&path, 3, 1e-3, 100, 2).unwrap();
+        assert_eq!(resumed.steps(), 3);
+        assert_eq!(lines_len(&path), 1);
+    }
+
+    fn lines_len(path: &Path) -> usize {
+        lines(path).len()
     }
 }

@@ -111,7 +111,8 @@ pub fn run(command: TrainCommand) -> anyhow::Result<ExitCode> {
         temporal: args.temporal,
     })
     .with_context(|| format!("training into {}", out.display()))?;
-    let (first, last) = (summary.losses.first(), summary.losses.last());
+    // The logged losses: means over `log_every` steps, steadier than one batch's.
+    let (first, last) = (summary.logged_losses.first(), summary.logged_losses.last());
     println!(
         "{} steps in {:.1} s{}; loss {} → {}",
         summary.steps,
