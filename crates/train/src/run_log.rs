@@ -151,7 +151,7 @@ impl RunLog {
         state.step += 1;
         state.losses.push(loss);
         state.pending.push((loss, terms, batch));
-        if state.step % self.log_every == 0 {
+        if state.step.is_multiple_of(self.log_every) {
             self.write_pending(&mut state);
         }
     }
