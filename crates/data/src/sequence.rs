@@ -639,7 +639,7 @@ impl SequenceWriter {
 
 /// Writes `bytes` to a temporary file beside `path`, flushes it to disk and renames it over
 /// `path`, so readers see either the old file or the whole new one.
-pub(crate) fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
     let file_name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())

@@ -191,7 +191,8 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
             out.display()
         )));
     }
-    std::fs::write(&config_path, &resolved).map_err(io(&config_path))?;
+    tcod_data::sequence::write_atomically(&config_path, resolved.as_bytes())
+        .map_err(|e| TrainError::Setup(e.to_string()))?;
     let last_round = if resume {
         done_rounds.last().copied()
     } else {
@@ -230,7 +231,7 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
     let cursor = StepCursor::resuming(last_round.unwrap_or(0), first_step, interrupter.clone());
     // The dashboard's quit key stops this interrupter; the watcher makes it a graceful stop.
     let dashboard = Interrupter::new();
-    let stop_watch = StopWatch::start(cursor.clone(), dashboard.clone());
+    let stop_watch = StopWatch::start(cursor.clone(), dashboard.clone(), log.clone());
     let batcher = SampleBatcher {
         inverse_depth: recipe.inverse_depth,
     };
@@ -347,6 +348,12 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
     stop_watch.finish();
     log.finish();
     let (final_path, interrupted) = result?;
+    if let Some(step) = log.diverged_at() {
+        return Err(TrainError::Failed(format!(
+            "the loss is not finite at step {step} (diverged: lower learning_rate); the run \
+             stopped with a checkpoint of the steps before, and no final weights were written"
+        )));
+    }
     Ok(TrainSummary {
         steps: log.steps(),
         losses: log.losses(),
@@ -515,7 +522,7 @@ fn renderer(
     }
 }
 
-/// Turns Ctrl-C and the dashboard's stop into a graceful stop of the run: the round in
+/// Turns Ctrl-C, the dashboard's stop and a non-finite loss into a graceful stop of the run: the round in
 /// progress ends after its current step, is validated and checkpointed, and the run ends.
 struct StopWatch {
     done: Arc<std::sync::atomic::AtomicBool>,
@@ -525,7 +532,7 @@ struct StopWatch {
 static CTRL_C: std::sync::OnceLock<Arc<std::sync::atomic::AtomicBool>> = std::sync::OnceLock::new();
 
 impl StopWatch {
-    fn start(cursor: StepCursor, dashboard: Interrupter) -> Self {
+    fn start(cursor: StepCursor, dashboard: Interrupter, log: Arc<RunLog>) -> Self {
         use std::sync::atomic::{AtomicBool, Ordering};
         // One signal handler per process; it raises a flag that every run's watcher reads.
         let ctrl_c = CTRL_C
@@ -541,7 +548,8 @@ impl StopWatch {
         let finished = done.clone();
         let thread = std::thread::spawn(move || {
             while !finished.load(Ordering::SeqCst) {
-                if ctrl_c.load(Ordering::SeqCst) || dashboard.should_stop() {
+                let diverged = log.diverged_at().is_some();
+                if ctrl_c.load(Ordering::SeqCst) || dashboard.should_stop() || diverged {
                     cursor.request_stop();
                     return;
                 }
@@ -575,7 +583,14 @@ fn finish<N: tcod_nets::weights::FusionNetWeights>(
     let path = final_weights(out, network);
     let folder = path.parent().expect("final/ has a parent");
     std::fs::create_dir_all(folder).map_err(io(folder))?;
-    tcod_nets::weights::save_safetensors(net, &path, SafetensorsOptions::default())?;
+    // Written beside and renamed: a run killed here must not leave a truncated file that a
+    // later `tcod demo` or `--init` would take for the finished weights.
+    let partial = folder.join(format!(
+        ".{}.partial",
+        path.file_name().expect("a file name").to_string_lossy()
+    ));
+    tcod_nets::weights::save_safetensors(net, &partial, SafetensorsOptions::default())?;
+    std::fs::rename(&partial, &path).map_err(io(&path))?;
     Ok((Some(path), false))
 }
 

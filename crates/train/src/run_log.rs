@@ -48,6 +48,8 @@ struct LogState {
     pending: Vec<StepPart>,
     /// The losses of the lines this process logged.
     logged_losses: Vec<f64>,
+    /// The first step whose loss was NaN or infinite.
+    diverged_at: Option<usize>,
 }
 
 /// One device's share of a step: loss, loss terms, samples.
@@ -85,7 +87,9 @@ impl RunLog {
             if !text.is_empty() {
                 text.push('\n');
             }
-            std::fs::write(path, text)?;
+            // Atomically: a resume killed here must not lose the log of the steps kept.
+            tcod_data::sequence::write_atomically(path, text.as_bytes())
+                .map_err(std::io::Error::other)?;
         }
         let file = OpenOptions::new().create(true).append(true).open(path)?;
         Ok(Self {
@@ -100,6 +104,7 @@ impl RunLog {
                 parts: Vec::new(),
                 pending: Vec::new(),
                 logged_losses: Vec::new(),
+                diverged_at: None,
             }),
             learning_rate,
             samples_per_epoch: samples_per_epoch.max(1),
@@ -149,6 +154,9 @@ impl RunLog {
         let parts = std::mem::take(&mut state.parts);
         let (loss, terms, batch) = mean_of(&parts);
         state.step += 1;
+        if !loss.is_finite() && state.diverged_at.is_none() {
+            state.diverged_at = Some(state.step);
+        }
         state.losses.push(loss);
         state.pending.push((loss, terms, batch));
         if state.step.is_multiple_of(self.log_every) {
@@ -212,6 +220,11 @@ impl RunLog {
     /// Steps done so far (including those of the run this one resumed).
     pub fn steps(&self) -> usize {
         self.lock().step
+    }
+
+    /// The first step whose loss was not finite (the run stops there).
+    pub fn diverged_at(&self) -> Option<usize> {
+        self.lock().diverged_at
     }
 
     /// The loss of every step this process ran.
@@ -319,6 +332,17 @@ mod tests {
         let resumed = RunLog::open(&path, 3, 1e-3, 100, 2).unwrap();
         assert_eq!(resumed.steps(), 3);
         assert_eq!(lines_len(&path), 1);
+    }
+
+    #[test]
+    fn the_first_non_finite_loss_is_remembered() {
+        let dir = tempfile::tempdir().unwrap();
+        let log = RunLog::open(&dir.path().join("log.jsonl"), 10, 1e-3, 100, 2).unwrap();
+        log.step(0.5, &[], 2);
+        assert_eq!(log.diverged_at(), None);
+        log.step(f64::NAN, &[], 2);
+        log.step(f64::INFINITY, &[], 2);
+        assert_eq!(log.diverged_at(), Some(12));
     }
 
     fn lines_len(path: &Path) -> usize {

@@ -29,10 +29,13 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 /// Which sample of which data epoch sits at each position of a run.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct SampleSchedule {
     samples_per_epoch: usize,
     seed: u64,
+    /// The permutation of the epoch last asked for: drawing it costs O(samples per epoch),
+    /// too much to repeat for every sample.
+    order: Mutex<Option<(u64, Arc<Vec<usize>>)>>,
 }
 
 impl SampleSchedule {
@@ -40,17 +43,31 @@ impl SampleSchedule {
         Self {
             samples_per_epoch: samples_per_epoch.max(1),
             seed,
+            order: Mutex::new(None),
         }
+    }
+
+    /// The order of the samples of data epoch `epoch`.
+    fn order(&self, epoch: u64) -> Arc<Vec<usize>> {
+        let mut cached = self.order.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((e, order)) = cached.as_ref() {
+            if *e == epoch {
+                return order.clone();
+            }
+        }
+        let mut order: Vec<usize> = (0..self.samples_per_epoch).collect();
+        order.shuffle(&mut ChaCha8Rng::seed_from_u64(
+            self.seed ^ epoch.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ 0x5c4e_d01e,
+        ));
+        let order = Arc::new(order);
+        *cached = Some((epoch, order.clone()));
+        order
     }
 
     /// `(data epoch, sample index)` at position `p`.
     pub fn at(&self, position: usize) -> (u64, usize) {
         let epoch = (position / self.samples_per_epoch) as u64;
-        let mut order: Vec<usize> = (0..self.samples_per_epoch).collect();
-        order.shuffle(&mut ChaCha8Rng::seed_from_u64(
-            self.seed ^ epoch.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ 0x5c4e_d01e,
-        ));
-        (epoch, order[position % self.samples_per_epoch])
+        (epoch, self.order(epoch)[position % self.samples_per_epoch])
     }
 }
 
@@ -373,5 +390,34 @@ impl<O> DataLoaderIterator<O> for RoundIterator<O> {
             items_total: self.total * self.batch_size,
             unit: Some("samples".into()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_epoch_is_a_permutation_and_repeats_for_the_same_seed() {
+        let schedule = SampleSchedule::new(7, 3);
+        let epochs: Vec<Vec<usize>> = (0..3)
+            .map(|e| {
+                (0..7)
+                    .map(|i| schedule.at(e * 7 + i))
+                    .map(|(_, s)| s)
+                    .collect()
+            })
+            .collect();
+        for order in &epochs {
+            let mut sorted = order.clone();
+            sorted.sort_unstable();
+            assert_eq!(sorted, (0..7).collect::<Vec<_>>());
+        }
+        assert_ne!(epochs[0], epochs[1], "two epochs in the same order");
+        // Asking again, out of order, gives the same answers.
+        let again = SampleSchedule::new(7, 3);
+        assert_eq!(again.at(15), (2, epochs[2][1]));
+        assert_eq!(again.at(3), (0, epochs[0][3]));
+        assert_eq!(schedule.at(9).0, 1);
     }
 }

@@ -78,9 +78,9 @@ fn the_prior_is_the_ground_truth_of_t_minus_k_seen_from_t() {
             }
         }
         assert!(total > 1500, "sample {index}: only {total} static pixels");
-        assert!(
-            within as f64 / total as f64 > 0.995,
-            "sample {index} (k = {}): {within}/{total} static pixels within 0.5 %",
+        assert_eq!(
+            within, total,
+            "sample {index} (k = {}): static pixels outside 0.5 %",
             meta.k
         );
         checked += 1;

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use tcod_fusion::blending::{resolve_alpha, temporal_blend};
 use tcod_fusion::TemporalFusion;
 use tcod_geometry::{is_valid_depth, DepthMap, Image};
+use tcod_nets::input::inverse_depth as networks_inverse_depth;
 
 use super::theta::{SampleMeta, ThetaSample};
 use super::SampleError;
@@ -81,7 +82,8 @@ pub fn fused_depth(
     if !inverse_depth {
         return temporal_blend(&alpha, depth, prior_depth);
     }
-    let inverse = |d: &DepthMap| d.map(|&v| if is_valid_depth(v) { 1.0 / v } else { 0.0 });
-    let blended = temporal_blend(&alpha, &inverse(depth), &inverse(prior_depth));
-    inverse(&blended)
+    // Into the networks' inverse depth (the space Θ is trained to blend in), and back.
+    let to_inverse = |d: &DepthMap| d.map(|&v| networks_inverse_depth(v));
+    let blended = temporal_blend(&alpha, &to_inverse(depth), &to_inverse(prior_depth));
+    blended.map(|&v| if is_valid_depth(v) { 1.0 / v } else { 0.0 })
 }
