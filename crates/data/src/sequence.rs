@@ -7,6 +7,8 @@
 //! SEQ/rgb/<name>.png        8-bit RGB
 //! SEQ/depth/<name>.EXT      estimated (input) depth, metres; 0 or non-finite = invalid
 //! SEQ/gt/<name>.EXT         optional ground-truth depth
+//!                           (depth/ may be absent when gt/ exists: renders whose estimated
+//!                           depth is made later, e.g. by the simulator at training time)
 //! SEQ/flow/<name>.flo       optional forward optical flow t→t+1 (none for the last frame)
 //! SEQ/dynamic/<name>.png    optional mask of moving objects (non-zero = moving)
 //! ```
@@ -149,6 +151,7 @@ pub struct Sequence {
     meta: SequenceMeta,
     poses: Vec<Pose>,
     depth_format: DepthFormat,
+    has_depth: bool,
     gt_format: Option<DepthFormat>,
     has_flow: bool,
     has_dynamic: bool,
@@ -159,27 +162,39 @@ impl Sequence {
     pub fn open(dir: impl AsRef<Path>) -> Result<Self, DataError> {
         let dir = dir.as_ref().to_path_buf();
         let json_path = dir.join(SEQUENCE_FILE);
-        let text = std::fs::read_to_string(&json_path).map_err(|e| DataError::io(&json_path, e))?;
+        let text =
+            crate::formats::read_text_bounded(&json_path, crate::formats::MAX_TEXT_FILE_BYTES)
+                .map_err(|e| DataError::io(&json_path, e))?;
         let meta: SequenceMeta = serde_json::from_str(&text).map_err(|error| DataError::Json {
             path: json_path.clone(),
             error,
         })?;
         let poses = meta.validate(&json_path)?;
-        for required in [RGB_DIR, DEPTH_DIR] {
-            let folder = dir.join(required);
-            if !folder.is_dir() {
-                return Err(DataError::invalid(&folder, "required folder is missing"));
-            }
+        let rgb_dir = dir.join(RGB_DIR);
+        if !rgb_dir.is_dir() {
+            return Err(DataError::invalid(&rgb_dir, "required folder is missing"));
         }
         let first = &meta.frames[0].name;
-        let depth_format = detect_depth_format(&dir.join(DEPTH_DIR), first)?;
         let gt_dir = dir.join(GT_DIR);
         let gt_format = if gt_dir.is_dir() {
             Some(detect_depth_format(&gt_dir, first)?)
         } else {
             None
         };
+        let depth_dir = dir.join(DEPTH_DIR);
+        let has_depth = depth_dir.is_dir();
+        let depth_format = match (has_depth, gt_format) {
+            (true, _) => detect_depth_format(&depth_dir, first)?,
+            (false, Some(gt_format)) => gt_format,
+            (false, None) => {
+                return Err(DataError::invalid(
+                    &depth_dir,
+                    "required folder is missing (a sequence needs depth/, gt/ or both)",
+                ))
+            }
+        };
         Ok(Self {
+            has_depth,
             has_flow: dir.join(FLOW_DIR).is_dir(),
             has_dynamic: dir.join(DYNAMIC_DIR).is_dir(),
             dir,
@@ -232,7 +247,7 @@ impl Sequence {
         &self.poses
     }
 
-    /// The format of the input depth files.
+    /// The format of the input depth files (of `gt/` when the sequence has no `depth/`).
     pub fn depth_format(&self) -> DepthFormat {
         self.depth_format
     }
@@ -240,6 +255,11 @@ impl Sequence {
     /// The format of the ground-truth depth files, when there are any.
     pub fn gt_format(&self) -> Option<DepthFormat> {
         self.gt_format
+    }
+
+    /// Whether the sequence has estimated depth (`depth/`); without it only `gt/` holds depth.
+    pub fn has_depth(&self) -> bool {
+        self.has_depth
     }
 
     pub fn has_gt(&self) -> bool {
@@ -301,8 +321,15 @@ impl Sequence {
         self.check_size(&path, read_rgb8(&path)?)
     }
 
-    /// Input depth of frame `i`, metres.
+    /// Input depth of frame `i`, metres. A sequence without `depth/` has none: an error that
+    /// says so (the caller needs an estimator, or the ground truth through [`Self::read_gt`]).
     pub fn read_depth(&self, i: usize) -> Result<DepthMap, DataError> {
+        if !self.has_depth {
+            return Err(DataError::invalid(
+                self.dir.join(DEPTH_DIR),
+                "the sequence has no estimated depth (only gt/); make it with an estimator",
+            ));
+        }
         let path = self.depth_path(i);
         self.check_size(&path, self.depth_format.read(&path)?)
     }
@@ -365,7 +392,9 @@ impl Sequence {
                 return Err(DataError::size_mismatch(&path, self.size(), size));
             }
         }
-        self.read_depth(i)?;
+        if self.has_depth {
+            self.read_depth(i)?;
+        }
         self.read_gt(i)?;
         self.read_flow(i)?;
         Ok(())
@@ -374,7 +403,10 @@ impl Sequence {
     /// Checks that every file the sequence needs exists (without reading them).
     pub fn verify_files(&self) -> Result<(), DataError> {
         for i in 0..self.frame_count() {
-            let mut needed = vec![self.rgb_path(i), self.depth_path(i)];
+            let mut needed = vec![self.rgb_path(i)];
+            if self.has_depth {
+                needed.push(self.depth_path(i));
+            }
             needed.extend(self.gt_path(i));
             needed.extend(self.dynamic_path(i));
             if i + 1 < self.frame_count() {

@@ -421,3 +421,24 @@ fn reference_npy_and_flo_files_re_encode_byte_for_byte() {
         std::fs::read(&flo_path).unwrap()
     );
 }
+
+#[test]
+fn a_sequence_with_gt_but_no_depth_folder_opens_and_says_it_has_no_estimate() {
+    let dir = tempfile::tempdir().unwrap();
+    write_sequence(dir.path(), DepthFormat::Npy, 2);
+    std::fs::remove_dir_all(dir.path().join("depth")).unwrap();
+    let seq = Sequence::open(dir.path()).unwrap();
+    assert!(!seq.has_depth() && seq.has_gt());
+    assert_eq!(seq.depth_format(), DepthFormat::Npy);
+    seq.verify().unwrap();
+    assert_eq!(bits(&seq.read_gt(1).unwrap().unwrap()), bits(&frame(1).gt));
+    let err = seq.read_depth(0).unwrap_err().to_string();
+    assert!(
+        err.contains("depth") && err.contains("no estimated depth"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(dir.path().join("gt")).unwrap();
+    let err = Sequence::open(dir.path()).unwrap_err();
+    assert!(matches!(err, DataError::Invalid { .. }), "{err}");
+    assert!(err.to_string().contains("depth/, gt/ or both"), "{err}");
+}
