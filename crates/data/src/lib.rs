@@ -7,11 +7,14 @@
 //! - [`sequence`]: the native sequence folder (SPEC §4): [`Sequence`] reads and validates it and
 //!   loads frames lazily, [`SequenceWriter`] writes one.
 //! - [`check`]: the reprojection check behind `tcod check`.
+//! - [`datasets`]: readers of FlyingThings3D, MPI Sintel, ScanNet and COLMAP in their published
+//!   layouts, estimated-depth sources, and their conversion to native sequences.
 //! - [`synth`]: ray-cast synthetic sequences with exact ground truth.
 //!
 //! Every fallible function returns [`DataError`], which names the file and the problem.
 
 pub mod check;
+pub mod datasets;
 pub mod error;
 pub mod formats;
 pub mod sequence;

@@ -1,0 +1,693 @@
+//! COLMAP sparse models (`cameras.txt` + `images.txt`, or `cameras.bin` + `images.bin`) with
+//! depth maps from a folder matched by image name.
+//!
+//! ```text
+//! SCENE/images/NAME.jpg|png         the registered images
+//! SCENE/sparse/0/ or SCENE/sparse/ or SCENE/   cameras.{txt,bin}, images.{txt,bin}
+//! SCENE/depth/STEM.EXT              the estimated depth of each image (see `estimated`)
+//! SCENE/gt/STEM.EXT                 optional ground truth
+//! ```
+//! Camera models: `SIMPLE_PINHOLE` (f, cx, cy), `PINHOLE` (fx, fy, cx, cy) and `OPENCV`
+//! (fx, fy, cx, cy, k1, k2, p1, p2). Distortion is **rejected**, not undistorted: an `OPENCV`
+//! camera (or `SIMPLE_RADIAL`/`RADIAL`) is accepted only when its coefficients are all 0;
+//! otherwise run `colmap image_undistorter`, which writes PINHOLE cameras and undistorted
+//! images (and compute the depth maps on those). COLMAP puts the centre of the top-left pixel at
+//! (0.5, 0.5), tcod at (0, 0): the principal point is shifted by −0.5. Poses (quaternion
+//! `QW QX QY QZ` and `TX TY TZ`) are world-to-camera in OpenCV axes already. All images must
+//! share one camera (one intrinsics and size). Frames are sorted by image name and named by the
+//! image's file stem.
+//!
+//! **Scale.** A COLMAP model has an arbitrary scale. With [`ColmapOptions::align_scale`] (the
+//! default) the camera translations are multiplied by the factor that makes the depth maps of
+//! the first frames most consistent under reprojection (ground truth when given, else the
+//! estimated depth), so poses and depth share the depth maps' (metric) unit and `tcod check`
+//! passes.
+
+use super::consistency::{best_translation_scale, leading_pairs, median_error, scale_translations};
+use super::estimated::{DepthEncoding, EstimatedFolder};
+use super::{check_size, require_dir, DatasetFrame, DatasetSequence, DatasetSummary};
+use crate::error::DataError;
+use crate::formats::rgb::{image_dimensions, read_rgb8};
+use crate::sequence::check_frame_name;
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Path, PathBuf};
+use tcod_geometry::{Intrinsics, Pose};
+
+/// Frames whose depth decides the scale.
+const SCALE_FRAMES: usize = 6;
+/// |coefficient| below which a distortion counts as none.
+const NO_DISTORTION: f64 = 1e-12;
+
+/// A camera of `cameras.txt`/`.bin`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ColmapCamera {
+    pub id: u32,
+    pub model: String,
+    pub width: usize,
+    pub height: usize,
+    pub params: Vec<f64>,
+}
+
+/// An image of `images.txt`/`.bin`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ColmapImage {
+    pub id: u32,
+    /// `QW QX QY QZ`.
+    pub quaternion: [f64; 4],
+    pub translation: [f64; 3],
+    pub camera_id: u32,
+    pub name: String,
+}
+
+/// A parsed sparse model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ColmapModel {
+    pub cameras: BTreeMap<u32, ColmapCamera>,
+    pub images: Vec<ColmapImage>,
+}
+
+/// The number of parameters of each model COLMAP writes, by model id.
+const MODELS: [(&str, usize); 11] = [
+    ("SIMPLE_PINHOLE", 3),
+    ("PINHOLE", 4),
+    ("SIMPLE_RADIAL", 4),
+    ("RADIAL", 5),
+    ("OPENCV", 8),
+    ("OPENCV_FISHEYE", 8),
+    ("FULL_OPENCV", 12),
+    ("FOV", 5),
+    ("SIMPLE_RADIAL_FISHEYE", 4),
+    ("RADIAL_FISHEYE", 5),
+    ("THIN_PRISM_FISHEYE", 12),
+];
+
+fn param_count(path: &Path, model: &str) -> Result<usize, DataError> {
+    MODELS
+        .iter()
+        .find(|(name, _)| *name == model)
+        .map(|(_, n)| *n)
+        .ok_or_else(|| DataError::unsupported(path, format!("unknown camera model {model:?}")))
+}
+
+impl ColmapCamera {
+    /// Pinhole intrinsics in tcod's pixel convention, or an error naming the model.
+    pub fn intrinsics(&self, path: &Path) -> Result<Intrinsics, DataError> {
+        let p = &self.params;
+        let (fx, fy, cx, cy, distortion): (f64, f64, f64, f64, &[f64]) = match self.model.as_str() {
+            "SIMPLE_PINHOLE" => (p[0], p[0], p[1], p[2], &[]),
+            "PINHOLE" => (p[0], p[1], p[2], p[3], &[]),
+            "SIMPLE_RADIAL" | "RADIAL" => (p[0], p[0], p[1], p[2], &p[3..]),
+            "OPENCV" => (p[0], p[1], p[2], p[3], &p[4..]),
+            other => {
+                return Err(DataError::unsupported(
+                    path,
+                    format!("camera {}: model {other} is not supported (PINHOLE, SIMPLE_PINHOLE, OPENCV without distortion); run `colmap image_undistorter` first", self.id),
+                ))
+            }
+        };
+        if distortion.iter().any(|k| k.abs() > NO_DISTORTION) {
+            return Err(DataError::unsupported(
+                path,
+                format!(
+                    "camera {} ({}) has lens distortion {distortion:?}; tcod rejects distorted cameras rather than undistorting: run `colmap image_undistorter` (it writes PINHOLE cameras and undistorted images) and compute the depth on its images",
+                    self.id, self.model
+                ),
+            ));
+        }
+        Intrinsics::new(fx, fy, cx - 0.5, cy - 0.5)
+            .map_err(|e| DataError::invalid(path, format!("camera {}: {e}", self.id)))
+    }
+}
+
+impl ColmapImage {
+    /// World-to-camera pose of the image.
+    pub fn pose(&self, path: &Path) -> Result<Pose, DataError> {
+        let [w, x, y, z] = self.quaternion;
+        let [tx, ty, tz] = self.translation;
+        if ![w, x, y, z, tx, ty, tz].iter().all(|v| v.is_finite())
+            || (w * w + x * x + y * y + z * z) < 1e-12
+        {
+            return Err(DataError::invalid(
+                path,
+                format!("image {} ({}): bad pose", self.id, self.name),
+            ));
+        }
+        let rotation =
+            UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)).to_rotation_matrix();
+        Ok(Pose::from_rotation_translation(
+            rotation.into_inner(),
+            Vector3::new(tx, ty, tz),
+        ))
+    }
+}
+
+/// Where the model files are: `sparse/0`, `sparse` or the folder itself.
+pub fn find_model_dir(scene: &Path) -> Result<PathBuf, DataError> {
+    for dir in [
+        scene.join("sparse/0"),
+        scene.join("sparse"),
+        scene.to_path_buf(),
+    ] {
+        let has = |stem: &str| {
+            dir.join(format!("{stem}.txt")).is_file() || dir.join(format!("{stem}.bin")).is_file()
+        };
+        if has("cameras") && has("images") {
+            return Ok(dir);
+        }
+    }
+    Err(DataError::invalid(
+        scene,
+        "no COLMAP model: cameras.txt/images.txt or cameras.bin/images.bin in sparse/0/, sparse/ or the folder itself",
+    ))
+}
+
+/// Reads the model in `dir`: the text pair when present, else the binary pair.
+pub fn read_model(dir: &Path) -> Result<ColmapModel, DataError> {
+    if dir.join("cameras.txt").is_file() && dir.join("images.txt").is_file() {
+        Ok(ColmapModel {
+            cameras: read_cameras_text(&dir.join("cameras.txt"))?,
+            images: read_images_text(&dir.join("images.txt"))?,
+        })
+    } else {
+        Ok(ColmapModel {
+            cameras: read_cameras_binary(&dir.join("cameras.bin"))?,
+            images: read_images_binary(&dir.join("images.bin"))?,
+        })
+    }
+}
+
+/// `CAMERA_ID MODEL WIDTH HEIGHT PARAMS[]` per line; `#` starts a comment.
+pub fn read_cameras_text(path: &Path) -> Result<BTreeMap<u32, ColmapCamera>, DataError> {
+    let text = super::text::read_text(path)?;
+    let mut cameras = BTreeMap::new();
+    for (i, line) in text.lines().enumerate() {
+        let line_number = i + 1;
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let tokens: Vec<&str> = line.split_whitespace().collect();
+        let bad = |what: &str| DataError::invalid(path, format!("line {line_number}: {what}"));
+        if tokens.len() < 4 {
+            return Err(bad("expected CAMERA_ID MODEL WIDTH HEIGHT PARAMS[]"));
+        }
+        let id: u32 = tokens[0]
+            .parse()
+            .map_err(|_| bad("CAMERA_ID is not an integer"))?;
+        let model = tokens[1].to_string();
+        let width: usize = tokens[2]
+            .parse()
+            .map_err(|_| bad("WIDTH is not an integer"))?;
+        let height: usize = tokens[3]
+            .parse()
+            .map_err(|_| bad("HEIGHT is not an integer"))?;
+        let params = tokens[4..]
+            .iter()
+            .map(|t| super::text::number(path, line_number, t))
+            .collect::<Result<Vec<f64>, _>>()?;
+        let needed = param_count(path, &model)?;
+        if params.len() != needed {
+            return Err(bad(&format!(
+                "{model} needs {needed} parameters, found {}",
+                params.len()
+            )));
+        }
+        cameras.insert(
+            id,
+            ColmapCamera {
+                id,
+                model,
+                width,
+                height,
+                params,
+            },
+        );
+    }
+    Ok(cameras)
+}
+
+/// Two lines per image: `IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME`, then the 2-D points
+/// (ignored; possibly empty).
+pub fn read_images_text(path: &Path) -> Result<Vec<ColmapImage>, DataError> {
+    let text = super::text::read_text(path)?;
+    let mut images = Vec::new();
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim_start().starts_with('#'));
+    while let Some((i, line)) = lines.next() {
+        let line_number = i + 1;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let tokens: Vec<&str> = line.split_whitespace().collect();
+        let bad = |what: &str| DataError::invalid(path, format!("line {line_number}: {what}"));
+        if tokens.len() < 10 {
+            return Err(bad("expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME"));
+        }
+        let id: u32 = tokens[0]
+            .parse()
+            .map_err(|_| bad("IMAGE_ID is not an integer"))?;
+        let v = tokens[1..8]
+            .iter()
+            .map(|t| super::text::number(path, line_number, t))
+            .collect::<Result<Vec<f64>, _>>()?;
+        let camera_id: u32 = tokens[8]
+            .parse()
+            .map_err(|_| bad("CAMERA_ID is not an integer"))?;
+        images.push(ColmapImage {
+            id,
+            quaternion: [v[0], v[1], v[2], v[3]],
+            translation: [v[4], v[5], v[6]],
+            camera_id,
+            // Names may hold spaces: the rest of the line.
+            name: tokens[9..].join(" "),
+        });
+        // The POINTS2D line (may be empty).
+        lines.next();
+    }
+    Ok(images)
+}
+
+/// Little-endian reader of the binary model files.
+struct Binary<'a> {
+    path: &'a Path,
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Binary<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8], DataError> {
+        let end = self
+            .at
+            .checked_add(n)
+            .filter(|&e| e <= self.bytes.len())
+            .ok_or_else(|| {
+                DataError::truncated(self.path, (self.at + n) as u64, self.bytes.len() as u64)
+            })?;
+        let slice = &self.bytes[self.at..end];
+        self.at = end;
+        Ok(slice)
+    }
+    fn u32(&mut self) -> Result<u32, DataError> {
+        Ok(u32::from_le_bytes(
+            self.take(4)?.try_into().expect("4 bytes"),
+        ))
+    }
+    fn u64(&mut self) -> Result<u64, DataError> {
+        Ok(u64::from_le_bytes(
+            self.take(8)?.try_into().expect("8 bytes"),
+        ))
+    }
+    fn f64(&mut self) -> Result<f64, DataError> {
+        Ok(f64::from_le_bytes(
+            self.take(8)?.try_into().expect("8 bytes"),
+        ))
+    }
+    /// A count, bounded by what the remaining bytes could hold (`item` bytes each).
+    fn count(&mut self, item: usize) -> Result<usize, DataError> {
+        let n = self.u64()?;
+        let remaining = (self.bytes.len() - self.at) as u64;
+        if n.saturating_mul(item as u64) > remaining {
+            return Err(DataError::truncated(
+                self.path,
+                self.at as u64 + n.saturating_mul(item as u64),
+                self.bytes.len() as u64,
+            ));
+        }
+        Ok(n as usize)
+    }
+}
+
+fn read_file(path: &Path) -> Result<Vec<u8>, DataError> {
+    std::fs::read(path).map_err(|e| DataError::io(path, e))
+}
+
+/// `cameras.bin`: u64 count; per camera i32 id, i32 model id, u64 width, u64 height, f64 params.
+pub fn read_cameras_binary(path: &Path) -> Result<BTreeMap<u32, ColmapCamera>, DataError> {
+    let bytes = read_file(path)?;
+    let mut r = Binary {
+        path,
+        bytes: &bytes,
+        at: 0,
+    };
+    let n = r.count(24)?;
+    let mut cameras = BTreeMap::new();
+    for _ in 0..n {
+        let id = r.u32()?;
+        let model_id = r.u32()? as usize;
+        let (model, params) = MODELS.get(model_id).ok_or_else(|| {
+            DataError::unsupported(path, format!("camera {id}: unknown model id {model_id}"))
+        })?;
+        let width = r.u64()? as usize;
+        let height = r.u64()? as usize;
+        let params = (0..*params)
+            .map(|_| r.f64())
+            .collect::<Result<Vec<f64>, _>>()?;
+        cameras.insert(
+            id,
+            ColmapCamera {
+                id,
+                model: model.to_string(),
+                width,
+                height,
+                params,
+            },
+        );
+    }
+    if r.at != bytes.len() {
+        return Err(DataError::invalid(
+            path,
+            format!("{} bytes after the last camera", bytes.len() - r.at),
+        ));
+    }
+    Ok(cameras)
+}
+
+/// `images.bin`: u64 count; per image u32 id, 4 f64 quaternion, 3 f64 translation, u32 camera
+/// id, the name NUL-terminated, u64 point count and 24 bytes per point (x, y, point id).
+pub fn read_images_binary(path: &Path) -> Result<Vec<ColmapImage>, DataError> {
+    let bytes = read_file(path)?;
+    let mut r = Binary {
+        path,
+        bytes: &bytes,
+        at: 0,
+    };
+    let n = r.count(64)?;
+    let mut images = Vec::with_capacity(n);
+    for _ in 0..n {
+        let id = r.u32()?;
+        let q = [r.f64()?, r.f64()?, r.f64()?, r.f64()?];
+        let t = [r.f64()?, r.f64()?, r.f64()?];
+        let camera_id = r.u32()?;
+        let rest = &bytes[r.at..];
+        let end = rest.iter().position(|&b| b == 0).ok_or_else(|| {
+            DataError::invalid(path, format!("image {id}: name without its NUL terminator"))
+        })?;
+        let name = String::from_utf8(rest[..end].to_vec())
+            .map_err(|_| DataError::invalid(path, format!("image {id}: name is not UTF-8")))?;
+        r.at += end + 1;
+        let points = r.count(24)?;
+        r.take(points * 24)?;
+        images.push(ColmapImage {
+            id,
+            quaternion: q,
+            translation: t,
+            camera_id,
+            name,
+        });
+    }
+    if r.at != bytes.len() {
+        return Err(DataError::invalid(
+            path,
+            format!("{} bytes after the last image", bytes.len() - r.at),
+        ));
+    }
+    Ok(images)
+}
+
+/// How a COLMAP scene is read.
+#[derive(Clone, Debug)]
+pub struct ColmapOptions {
+    /// The images; default `SCENE/images`.
+    pub images: Option<PathBuf>,
+    /// The estimated depth maps; default `SCENE/depth` as plain depth.
+    pub depth: Option<EstimatedFolder>,
+    /// Ground-truth maps; default `SCENE/gt` when it exists.
+    pub gt: Option<PathBuf>,
+    /// Rescale the translations to the depth maps (see the module docs).
+    pub align_scale: bool,
+}
+
+impl Default for ColmapOptions {
+    fn default() -> Self {
+        Self {
+            images: None,
+            depth: None,
+            gt: None,
+            align_scale: true,
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+struct Frame {
+    name: String,
+    image: PathBuf,
+    pose: Pose,
+}
+
+/// An opened COLMAP scene.
+#[derive(Clone, Debug)]
+pub struct Colmap {
+    frames: Vec<Frame>,
+    size: (usize, usize),
+    intrinsics: Intrinsics,
+    depth: EstimatedFolder,
+    gt: Option<EstimatedFolder>,
+    scale: f64,
+    summary: DatasetSummary,
+}
+
+impl Colmap {
+    pub fn open(scene: impl AsRef<Path>, options: ColmapOptions) -> Result<Self, DataError> {
+        let scene = scene.as_ref();
+        require_dir(scene, "COLMAP scene")?;
+        let model_dir = find_model_dir(scene)?;
+        let model = read_model(&model_dir)?;
+        let images_file = model_dir.join(if model_dir.join("images.txt").is_file() {
+            "images.txt"
+        } else {
+            "images.bin"
+        });
+        let cameras_file = model_dir.join(if model_dir.join("cameras.txt").is_file() {
+            "cameras.txt"
+        } else {
+            "cameras.bin"
+        });
+        if model.images.is_empty() {
+            return Err(DataError::invalid(
+                &images_file,
+                "the model has no registered images",
+            ));
+        }
+        let image_dir = options
+            .images
+            .clone()
+            .unwrap_or_else(|| scene.join("images"));
+        require_dir(&image_dir, "COLMAP images")?;
+        let depth = match options.depth.clone() {
+            Some(folder) => folder,
+            None => EstimatedFolder::new(scene.join("depth"), DepthEncoding::Depth)?,
+        };
+        let gt_dir = options
+            .gt
+            .clone()
+            .or_else(|| Some(scene.join("gt")).filter(|p| p.is_dir()));
+        let gt = gt_dir
+            .map(|d| EstimatedFolder::new(d, DepthEncoding::Depth))
+            .transpose()?;
+
+        let mut camera: Option<(Intrinsics, usize, usize, u32)> = None;
+        let mut images = model.images.clone();
+        images.sort_by(|a, b| a.name.cmp(&b.name));
+        let mut frames = Vec::with_capacity(images.len());
+        let mut names = HashSet::new();
+        for image in &images {
+            let cam = model.cameras.get(&image.camera_id).ok_or_else(|| {
+                DataError::invalid(
+                    &images_file,
+                    format!(
+                        "image {} ({}) names camera {}, which {} lacks",
+                        image.id,
+                        image.name,
+                        image.camera_id,
+                        cameras_file.display()
+                    ),
+                )
+            })?;
+            let k = cam.intrinsics(&cameras_file)?;
+            match camera {
+                None => camera = Some((k, cam.width, cam.height, cam.id)),
+                Some((first, w, h, id)) if first != k || (w, h) != (cam.width, cam.height) => {
+                    return Err(DataError::unsupported(
+                        &cameras_file,
+                        format!("images use different cameras ({id} and {}); a tcod sequence has one camera", cam.id),
+                    ));
+                }
+                _ => {}
+            }
+            let stem = Path::new(&image.name)
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .unwrap_or_default()
+                .to_string();
+            check_frame_name(&stem).map_err(|reason| {
+                DataError::invalid(
+                    &images_file,
+                    format!(
+                        "image {:?}: its stem {stem:?} {reason} (it names the frame)",
+                        image.name
+                    ),
+                )
+            })?;
+            if !names.insert(stem.clone()) {
+                return Err(DataError::invalid(
+                    &images_file,
+                    format!("two images share the stem {stem:?}"),
+                ));
+            }
+            let path = image_dir.join(&image.name);
+            if !path.is_file() {
+                return Err(super::missing_file(&path, &format!("image {}", image.name)));
+            }
+            frames.push(Frame {
+                name: stem,
+                image: path,
+                pose: image.pose(&images_file)?,
+            });
+        }
+        let (intrinsics, width, height, _) = camera.expect("at least one image");
+        let size = (width, height);
+        let found = image_dimensions(&frames[0].image)?;
+        if found != size {
+            return Err(DataError::size_mismatch(&frames[0].image, size, found));
+        }
+        let frame_names: Vec<&str> = frames.iter().map(|f| f.name.as_str()).collect();
+        let missing = depth.missing(&frame_names);
+        if !missing.is_empty() {
+            return Err(DataError::invalid(
+                &depth.dir,
+                format!(
+                    "{} of {} frames have no depth map: {}",
+                    missing.len(),
+                    frames.len(),
+                    missing.join(", ")
+                ),
+            ));
+        }
+        let mut summary = DatasetSummary {
+            description: format!(
+                "COLMAP model {} with images {}",
+                model_dir.display(),
+                image_dir.display()
+            ),
+            frames: frames.len(),
+            width,
+            height,
+            has_gt: gt.is_some(),
+            has_depth: true,
+            has_flow: false,
+            notes: vec![format!("depth maps from {}", depth.dir.display())],
+            warnings: Vec::new(),
+        };
+        if let Some(gt) = &gt {
+            let missing = gt.missing(&frame_names);
+            if !missing.is_empty() {
+                return Err(DataError::invalid(
+                    &gt.dir,
+                    format!(
+                        "{} frames have no ground truth: {}",
+                        missing.len(),
+                        missing.join(", ")
+                    ),
+                ));
+            }
+        }
+        let mut reader = Self {
+            frames,
+            size,
+            intrinsics,
+            depth,
+            gt,
+            scale: 1.0,
+            summary: DatasetSummary::default(),
+        };
+        if options.align_scale && reader.frames.len() >= 2 {
+            let used = reader.frames.len().min(SCALE_FRAMES);
+            let maps = (0..used)
+                .map(|i| {
+                    let name = &reader.frames[i].name;
+                    match &reader.gt {
+                        Some(gt) => gt.read(name, size),
+                        None => reader.depth.read(name, size),
+                    }
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            let poses: Vec<Pose> = reader.frames[..used].iter().map(|f| f.pose).collect();
+            let pairs = leading_pairs(used);
+            let before = median_error(&maps, &poses, &intrinsics, &pairs);
+            match best_translation_scale(&maps, &poses, &intrinsics, &pairs) {
+                Some((scale, error)) => {
+                    reader.scale = scale;
+                    summary.notes.push(format!(
+                        "scale alignment: translations ×{scale:.6} (median reprojection error of the first {used} frames' {} {} at scale 1, {:.3}% after)",
+                        if reader.gt.is_some() { "ground truth" } else { "depth" },
+                        before.map_or("n/a".into(), |e| format!("{:.3}%", e * 100.0)),
+                        error * 100.0
+                    ));
+                }
+                None => summary.warnings.push("scale alignment found no overlap between the first frames; the model's scale is kept".into()),
+            }
+        } else if !options.align_scale {
+            summary
+                .notes
+                .push("scale alignment off: translations in the model's own unit".into());
+        }
+        let scaled = scale_translations(
+            &reader.frames.iter().map(|f| f.pose).collect::<Vec<_>>(),
+            reader.scale,
+        );
+        for (frame, pose) in reader.frames.iter_mut().zip(scaled) {
+            frame.pose = pose;
+        }
+        reader.summary = summary;
+        Ok(reader)
+    }
+
+    /// The factor applied to the model's translations.
+    pub fn scale(&self) -> f64 {
+        self.scale
+    }
+}
+
+impl DatasetSequence for Colmap {
+    fn summary(&self) -> &DatasetSummary {
+        &self.summary
+    }
+
+    fn frame_count(&self) -> usize {
+        self.frames.len()
+    }
+
+    fn size(&self) -> (usize, usize) {
+        self.size
+    }
+
+    fn intrinsics(&self) -> Intrinsics {
+        self.intrinsics
+    }
+
+    fn frame_name(&self, index: usize) -> &str {
+        &self.frames[index].name
+    }
+
+    fn pose(&self, index: usize) -> Pose {
+        self.frames[index].pose
+    }
+
+    fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError> {
+        let frame = &self.frames[index];
+        Ok(DatasetFrame {
+            rgb: check_size(&frame.image, read_rgb8(&frame.image)?, self.size)?,
+            depth: Some(self.depth.read(&frame.name, self.size)?),
+            gt: self
+                .gt
+                .as_ref()
+                .map(|g| g.read(&frame.name, self.size))
+                .transpose()?,
+            flow: None,
+        })
+    }
+}

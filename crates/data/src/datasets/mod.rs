@@ -1,0 +1,134 @@
+//! Readers of the data sets people have on disk, in their published layouts: FlyingThings3D,
+//! MPI Sintel, ScanNet exports, COLMAP sparse models, and native sequence folders (with or
+//! without `depth/`).
+//!
+//! Every reader implements [`DatasetSequence`]: the same in-memory view a native
+//! [`crate::Sequence`] gives (frame names, one image size, pinhole intrinsics, world-to-camera
+//! poses in OpenCV axes, z-depth in metres), converted once, when the reader opens or loads a
+//! frame. What a reader found (frames, size, missing parts, the decisions it took) is in its
+//! [`DatasetSummary`], so a caller can print it before a long job.
+//!
+//! The estimated depth `d_t` comes from [`estimated::EstimatedDepth`]: the data set's own (the
+//! ScanNet sensor, a native `depth/`), a folder of precomputed maps, or the simulator of
+//! [`crate::synth::estimator`].
+
+pub mod colmap;
+pub mod consistency;
+pub mod estimated;
+pub mod flyingthings3d;
+pub mod native;
+mod resample;
+pub mod scannet;
+pub mod sintel;
+mod text;
+pub mod write;
+
+use crate::error::DataError;
+use std::path::Path;
+use tcod_geometry::{DepthMap, Image, Intrinsics, Pose};
+
+/// One loaded frame of a data set, in our conventions.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DatasetFrame {
+    /// 8-bit RGB at the sequence's size.
+    pub rgb: Image<u8>,
+    /// Ground-truth z-depth in metres (0 = invalid), where the data set has it.
+    pub gt: Option<DepthMap>,
+    /// The data set's own estimated depth (ScanNet's sensor, a native `depth/`), if any.
+    pub depth: Option<DepthMap>,
+    /// Forward flow to the next frame (2 channels, pixels), where the data set has it.
+    pub flow: Option<Image<f32>>,
+}
+
+/// What a reader found, to print before a long job.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct DatasetSummary {
+    /// The data set and scene, e.g. `FlyingThings3D TRAIN/A/0000 (clean, left)`.
+    pub description: String,
+    pub frames: usize,
+    pub width: usize,
+    pub height: usize,
+    pub has_gt: bool,
+    pub has_depth: bool,
+    pub has_flow: bool,
+    /// Decisions the reader took (pose convention found, resizing, scale alignment).
+    pub notes: Vec<String>,
+    /// Things that are missing or were skipped (named files or frames).
+    pub warnings: Vec<String>,
+}
+
+impl std::fmt::Display for DatasetSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let yes_no = |b: bool| if b { "yes" } else { "no" };
+        writeln!(f, "{}", self.description)?;
+        writeln!(
+            f,
+            "  {} frames of {}x{}; ground truth: {}, own depth: {}, flow: {}",
+            self.frames,
+            self.width,
+            self.height,
+            yes_no(self.has_gt),
+            yes_no(self.has_depth),
+            yes_no(self.has_flow)
+        )?;
+        for note in &self.notes {
+            writeln!(f, "  note: {note}")?;
+        }
+        for warning in &self.warnings {
+            writeln!(f, "  warning: {warning}")?;
+        }
+        Ok(())
+    }
+}
+
+/// A sequence of a data set, read lazily frame by frame.
+pub trait DatasetSequence: Send + Sync {
+    /// What the reader found.
+    fn summary(&self) -> &DatasetSummary;
+    fn frame_count(&self) -> usize;
+    /// `(width, height)` of every frame.
+    fn size(&self) -> (usize, usize);
+    fn intrinsics(&self) -> Intrinsics;
+    /// The frame's name: the data set's own file stem, safe as a native frame name.
+    fn frame_name(&self, index: usize) -> &str;
+    /// World-to-camera, OpenCV axes, metres.
+    fn pose(&self, index: usize) -> Pose;
+    /// Loads frame `index`; errors name the file.
+    fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError>;
+
+    fn has_gt(&self) -> bool {
+        self.summary().has_gt
+    }
+}
+
+/// Fails with an error naming `path` unless it is a folder.
+pub(crate) fn require_dir(path: &Path, what: &str) -> Result<(), DataError> {
+    if path.is_dir() {
+        Ok(())
+    } else {
+        Err(DataError::invalid(
+            path,
+            format!("{what} folder is missing (not a directory)"),
+        ))
+    }
+}
+
+/// Fails with an error naming `path` unless `image` is `expected` in size.
+pub(crate) fn check_size<T>(
+    path: &Path,
+    image: Image<T>,
+    expected: (usize, usize),
+) -> Result<Image<T>, DataError> {
+    if image.size() != expected {
+        return Err(DataError::size_mismatch(path, expected, image.size()));
+    }
+    Ok(image)
+}
+
+/// Error for a file a frame needs that is absent.
+pub(crate) fn missing_file(path: &Path, what: &str) -> DataError {
+    DataError::io(
+        path,
+        std::io::Error::new(std::io::ErrorKind::NotFound, format!("{what} is missing")),
+    )
+}

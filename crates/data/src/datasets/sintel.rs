@@ -1,0 +1,281 @@
+//! MPI Sintel, the depth/flow training set (SPEC §4), read from the data set's root:
+//!
+//! ```text
+//! ROOT/training/{clean,final}/SCENE/frame_NNNN.png     colour, 1024×436, from 0001
+//! ROOT/training/depth/SCENE/frame_NNNN.dpt             z-depth, metres
+//! ROOT/training/camdata_left/SCENE/frame_NNNN.cam      intrinsics M and extrinsic N, x = M·N·X
+//! ROOT/training/flow/SCENE/frame_NNNN.flo              forward flow (none for the last frame)
+//! ```
+//! `N` is world-to-camera in OpenCV axes already, so poses pass through unchanged. Only the left
+//! camera has depth and camera files in this set; the right camera is refused. A scene whose
+//! intrinsics change between frames is refused too (a native sequence has one camera).
+
+use super::{check_size, missing_file, require_dir, DatasetFrame, DatasetSequence, DatasetSummary};
+use crate::error::DataError;
+use crate::formats::flo::read_flo;
+use crate::formats::rgb::{image_dimensions, read_rgb8};
+use crate::formats::sintel::{read_cam, read_dpt};
+use std::path::{Path, PathBuf};
+use tcod_geometry::{Intrinsics, Pose};
+
+/// Rendering pass of the colour images (Sintel and FlyingThings3D).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Pass {
+    Clean,
+    #[default]
+    Final,
+}
+
+impl Pass {
+    pub fn parse(name: &str) -> Result<Self, String> {
+        match name {
+            "clean" => Ok(Self::Clean),
+            "final" => Ok(Self::Final),
+            other => Err(format!("unknown pass {other:?}: choose clean or final")),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Clean => "clean",
+            Self::Final => "final",
+        }
+    }
+}
+
+/// Left or right camera of a stereo data set.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Camera {
+    #[default]
+    Left,
+    Right,
+}
+
+impl Camera {
+    pub fn parse(name: &str) -> Result<Self, String> {
+        match name {
+            "left" => Ok(Self::Left),
+            "right" => Ok(Self::Right),
+            other => Err(format!("unknown camera {other:?}: choose left or right")),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Left => "left",
+            Self::Right => "right",
+        }
+    }
+}
+
+/// How intrinsics of two frames may differ and still count as one camera.
+const INTRINSICS_TOLERANCE: f64 = 1e-6;
+
+#[derive(Clone, Debug)]
+struct Frame {
+    name: String,
+    rgb: PathBuf,
+    depth: PathBuf,
+    flow: Option<PathBuf>,
+    pose: Pose,
+}
+
+/// One opened Sintel scene.
+#[derive(Clone, Debug)]
+pub struct Sintel {
+    frames: Vec<Frame>,
+    size: (usize, usize),
+    intrinsics: Intrinsics,
+    summary: DatasetSummary,
+}
+
+/// `ROOT/training`, or `ROOT` itself when it is the training folder.
+fn training_dir(root: &Path) -> PathBuf {
+    let nested = root.join("training");
+    if nested.is_dir() {
+        nested
+    } else {
+        root.to_path_buf()
+    }
+}
+
+/// The scene names of the training set (folders of `training/<pass>/`), sorted.
+pub fn list_scenes(root: &Path, pass: Pass) -> Result<Vec<String>, DataError> {
+    let dir = training_dir(root).join(pass.name());
+    require_dir(&dir, "Sintel pass")?;
+    let mut scenes: Vec<String> = std::fs::read_dir(&dir)
+        .map_err(|e| DataError::io(&dir, e))?
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().is_dir())
+        .filter_map(|e| e.file_name().to_str().map(str::to_string))
+        .collect();
+    scenes.sort();
+    Ok(scenes)
+}
+
+impl Sintel {
+    pub fn open(
+        root: impl AsRef<Path>,
+        scene: &str,
+        pass: Pass,
+        camera: Camera,
+    ) -> Result<Self, DataError> {
+        let root = root.as_ref();
+        require_dir(root, "Sintel root")?;
+        let training = training_dir(root);
+        if camera == Camera::Right {
+            return Err(DataError::unsupported(
+                &training,
+                "the Sintel depth training set has depth and camera files for the left camera only; use --camera left",
+            ));
+        }
+        let image_dir = training.join(pass.name()).join(scene);
+        let depth_dir = training.join("depth").join(scene);
+        let cam_dir = training.join("camdata_left").join(scene);
+        let flow_dir = training.join("flow").join(scene);
+        require_dir(&image_dir, &format!("Sintel {} images", pass.name()))?;
+        require_dir(&depth_dir, "Sintel depth")?;
+        require_dir(&cam_dir, "Sintel camdata_left")?;
+        let has_flow = flow_dir.is_dir();
+
+        let mut names: Vec<String> = std::fs::read_dir(&image_dir)
+            .map_err(|e| DataError::io(&image_dir, e))?
+            .filter_map(|e| e.ok())
+            .filter_map(|e| e.file_name().to_str().map(str::to_string))
+            .filter(|n| n.starts_with("frame_") && n.ends_with(".png"))
+            .map(|n| n.trim_end_matches(".png").to_string())
+            .collect();
+        names.sort();
+        if names.is_empty() {
+            return Err(DataError::invalid(&image_dir, "no frame_NNNN.png images"));
+        }
+        let mut frames = Vec::with_capacity(names.len());
+        let mut intrinsics: Option<Intrinsics> = None;
+        let mut flow_missing = Vec::new();
+        let last = names.len() - 1;
+        for (i, name) in names.into_iter().enumerate() {
+            let depth = depth_dir.join(format!("{name}.dpt"));
+            if !depth.is_file() {
+                return Err(missing_file(&depth, &format!("the depth of frame {name}")));
+            }
+            let cam = cam_dir.join(format!("{name}.cam"));
+            if !cam.is_file() {
+                return Err(missing_file(&cam, &format!("the camera of frame {name}")));
+            }
+            let (k, pose) = read_cam(&cam)?;
+            match intrinsics {
+                None => intrinsics = Some(k),
+                Some(first) => {
+                    let differs = [
+                        (first.fx, k.fx),
+                        (first.fy, k.fy),
+                        (first.cx, k.cx),
+                        (first.cy, k.cy),
+                    ]
+                    .iter()
+                    .any(|(a, b)| (a - b).abs() > INTRINSICS_TOLERANCE * a.abs().max(1.0));
+                    if differs {
+                        return Err(DataError::unsupported(
+                            &cam,
+                            format!("intrinsics {k:?} differ from the first frame's {first:?}; a tcod sequence has one camera"),
+                        ));
+                    }
+                }
+            }
+            let flow = has_flow
+                .then(|| flow_dir.join(format!("{name}.flo")))
+                .filter(|p| p.is_file());
+            if has_flow && flow.is_none() && i < last {
+                flow_missing.push(name.clone());
+            }
+            frames.push(Frame {
+                rgb: image_dir.join(format!("{name}.png")),
+                name,
+                depth,
+                flow,
+                pose,
+            });
+        }
+        if !flow_missing.is_empty() {
+            return Err(missing_file(
+                &flow_dir.join(format!("{}.flo", flow_missing[0])),
+                &format!(
+                    "the flow of {} frame(s) ({})",
+                    flow_missing.len(),
+                    flow_missing.join(", ")
+                ),
+            ));
+        }
+        let size = image_dimensions(&frames[0].rgb)?;
+        let mut warnings = Vec::new();
+        if !has_flow {
+            warnings.push(format!("no flow folder {}", flow_dir.display()));
+        }
+        let summary = DatasetSummary {
+            description: format!(
+                "MPI Sintel {scene} ({} pass, left camera) in {}",
+                pass.name(),
+                training.display()
+            ),
+            frames: frames.len(),
+            width: size.0,
+            height: size.1,
+            has_gt: true,
+            has_depth: false,
+            has_flow,
+            notes: vec!["poses: the .cam extrinsic N, world-to-camera in OpenCV axes".into()],
+            warnings,
+        };
+        Ok(Self {
+            frames,
+            size,
+            intrinsics: intrinsics.expect("at least one frame"),
+            summary,
+        })
+    }
+}
+
+impl DatasetSequence for Sintel {
+    fn summary(&self) -> &DatasetSummary {
+        &self.summary
+    }
+
+    fn frame_count(&self) -> usize {
+        self.frames.len()
+    }
+
+    fn size(&self) -> (usize, usize) {
+        self.size
+    }
+
+    fn intrinsics(&self) -> Intrinsics {
+        self.intrinsics
+    }
+
+    fn frame_name(&self, index: usize) -> &str {
+        &self.frames[index].name
+    }
+
+    fn pose(&self, index: usize) -> Pose {
+        self.frames[index].pose
+    }
+
+    fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError> {
+        let frame = &self.frames[index];
+        let flow = frame
+            .flow
+            .as_ref()
+            .map(|p| check_size(p, read_flo(p)?, self.size))
+            .transpose()?;
+        Ok(DatasetFrame {
+            rgb: check_size(&frame.rgb, read_rgb8(&frame.rgb)?, self.size)?,
+            gt: Some(check_size(
+                &frame.depth,
+                read_dpt(&frame.depth)?,
+                self.size,
+            )?),
+            depth: None,
+            flow,
+        })
+    }
+}
