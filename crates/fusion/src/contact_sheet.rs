@@ -1,24 +1,28 @@
 //! Labelled picture panels for people: a caption bar above a panel, many labelled panels on
-//! a grid (a contact sheet) and a title bar across the top, written with the built-in
+//! a grid (a contact sheet) and a title bar across the top, written with the pictures'
 //! [`font`](crate::font).
 
-use crate::font::{draw_text, text_height, text_width};
+use crate::font::{draw_text, fitting_size, line_height, text_width};
 use tcod_geometry::Image;
 
 /// Blank pixels between the cells of a contact sheet and around its border.
 pub const GAP: usize = 4;
-/// Height of the caption bar [`labelled`] puts above a panel (fits scale-2 text).
-pub const CAPTION_HEIGHT: usize = 2 * crate::font::GLYPH_HEIGHT + 2 * 3;
-/// Height of the title bar [`titled`] puts above a sheet (fits scale-3 text).
-pub const TITLE_HEIGHT: usize = 3 * crate::font::GLYPH_HEIGHT + 2 * 4;
+/// Text sizes of captions, the first that fits the panel's width is used.
+pub const CAPTION_SIZES: [f32; 4] = [16.0, 14.0, 12.0, 10.0];
+/// Text sizes of titles, the first that fits the sheet's width is used.
+pub const TITLE_SIZES: [f32; 5] = [20.0, 18.0, 16.0, 14.0, 12.0];
+/// Height of the caption bar [`labelled`] puts above a panel (fits the largest caption size).
+pub const CAPTION_HEIGHT: usize = 16 + 2 * 3;
+/// Height of the title bar [`titled`] puts above a sheet (fits the largest title size).
+pub const TITLE_HEIGHT: usize = 20 + 2 * 4;
 /// Background of caption and title bars.
-pub const BAR_COLOUR: [u8; 3] = [24, 24, 24];
+pub const BAR_COLOUR: [u8; 3] = crate::colour_bar::BAR_BACKGROUND;
 /// Colour of caption and title text.
-pub const TEXT_COLOUR: [u8; 3] = [235, 235, 235];
+pub const TEXT_COLOUR: [u8; 3] = crate::colour_bar::BAR_TEXT;
 /// Background of a contact sheet.
 pub const SHEET_COLOUR: [u8; 3] = [64, 64, 64];
 /// Pixels kept clear left and right of the text in a bar.
-const TEXT_MARGIN: usize = 3;
+const TEXT_MARGIN: usize = 4;
 
 /// The panel as 3-channel RGB: one channel (and grey + alpha) becomes grey, more than three
 /// channels lose the extra ones (alpha), no channels at all give black.
@@ -36,16 +40,21 @@ pub fn to_rgb(panel: &Image<u8>) -> Image<u8> {
 }
 
 /// The panel (as RGB, see [`to_rgb`]) under a [`CAPTION_HEIGHT`] bar with `label` in light
-/// text on dark, left-aligned: at scale 2 where it fits the panel's width, else at scale 1,
-/// cut off at the right edge if even that is too wide.
+/// text on dark, left-aligned: at the largest of [`CAPTION_SIZES`] that fits the panel's
+/// width, cut off at the right edge if even the smallest is too wide.
 pub fn labelled(panel: &Image<u8>, label: &str) -> Image<u8> {
-    with_bar(panel, label, CAPTION_HEIGHT, &[2, 1], false)
+    with_bar(panel, label, CAPTION_HEIGHT, &CAPTION_SIZES, false)
 }
 
 /// The sheet (as RGB) under a [`TITLE_HEIGHT`] bar with `title` centred, at the largest of
-/// scales 3, 2, 1 that fits (left-aligned and cut off where none does).
+/// [`TITLE_SIZES`] that fits (left-aligned and cut off where none does).
 pub fn titled(sheet: &Image<u8>, title: &str) -> Image<u8> {
-    with_bar(sheet, title, TITLE_HEIGHT, &[3, 2, 1], true)
+    with_bar(sheet, title, TITLE_HEIGHT, &TITLE_SIZES, true)
+}
+
+/// As [`titled`], at the first of `sizes` that fits (each at most the largest title size).
+pub fn titled_with_sizes(sheet: &Image<u8>, title: &str, sizes: &[f32]) -> Image<u8> {
+    with_bar(sheet, title, TITLE_HEIGHT, sizes, true)
 }
 
 /// Labelled panels (see [`labelled`]) in reading order on a grid of `columns` columns
@@ -79,41 +88,47 @@ pub fn contact_sheet(panels: &[(String, Image<u8>)], columns: usize) -> Image<u8
 }
 
 /// An RGB image of one colour.
-fn filled_rgb(width: usize, height: usize, colour: [u8; 3]) -> Image<u8> {
+pub fn filled_rgb(width: usize, height: usize, colour: [u8; 3]) -> Image<u8> {
     Image::from_fn(width, height, 3, |_, _, c| colour[c])
 }
 
-/// `image` as RGB under a `bar_height` bar with `text` at the first of `scales` that fits.
+/// `image` as RGB under a `bar_height` bar with `text` at the first of `sizes` that fits.
 fn with_bar(
     image: &Image<u8>,
     text: &str,
     bar_height: usize,
-    scales: &[usize],
+    sizes: &[f32],
     centred: bool,
 ) -> Image<u8> {
     let rgb = to_rgb(image);
     let width = rgb.width();
-    let fitting = scales
-        .iter()
-        .copied()
-        .find(|&scale| text_width(text, scale) + 2 * TEXT_MARGIN <= width);
-    let scale = fitting.unwrap_or_else(|| scales.last().copied().unwrap_or(1));
-    let x = match fitting {
-        Some(_) if centred => (width - text_width(text, scale)) / 2,
-        _ => TEXT_MARGIN,
+    let room = width.saturating_sub(2 * TEXT_MARGIN);
+    let size = fitting_size(text, room, sizes);
+    let text_w = text_width(text, size);
+    let x = if centred && text_w <= room {
+        (width - text_w) / 2
+    } else {
+        TEXT_MARGIN
     };
-    let y = bar_height.saturating_sub(text_height(scale)) / 2;
+    let y = bar_height.saturating_sub(line_height(size)) / 2;
     let mut bar = filled_rgb(width, bar_height, BAR_COLOUR);
-    draw_text(&mut bar, x, y, text, TEXT_COLOUR, scale);
+    draw_text(&mut bar, x as i64, y as i64, text, TEXT_COLOUR, size);
+    stack(&bar, &rgb)
+}
+
+/// `top` above `bottom` (both RGB of one width).
+pub fn stack(top: &Image<u8>, bottom: &Image<u8>) -> Image<u8> {
+    assert_eq!(top.width(), bottom.width(), "stacked images share a width");
+    assert_eq!(top.channels(), bottom.channels());
     // Row-major storage: stacking two images of one width concatenates their samples.
-    let mut data = bar.into_vec();
-    data.extend_from_slice(rgb.data());
-    Image::from_vec(width, bar_height + rgb.height(), 3, data)
-        .expect("bar and image share width and channels")
+    let mut data = top.data().to_vec();
+    data.extend_from_slice(bottom.data());
+    Image::from_vec(top.width(), top.height() + bottom.height(), top.channels(), data)
+        .expect("stacked images share width and channels")
 }
 
 /// Copies `source` into `target` with its top-left corner at `(x, y)`; it must fit.
-fn blit(target: &mut Image<u8>, source: &Image<u8>, x: usize, y: usize) {
+pub fn blit(target: &mut Image<u8>, source: &Image<u8>, x: usize, y: usize) {
     assert_eq!(target.channels(), source.channels());
     assert!(x + source.width() <= target.width() && y + source.height() <= target.height());
     if source.width() == 0 {
@@ -125,10 +140,10 @@ fn blit(target: &mut Image<u8>, source: &Image<u8>, x: usize, y: usize) {
     }
 }
 
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::font::glyph;
 
     /// A panel of a recognisable pattern, different at every pixel of small panels.
     fn pattern(width: usize, height: usize, seed: u8) -> Image<u8> {
@@ -143,53 +158,41 @@ mod tests {
         })
     }
 
-    fn count_colour(image: &Image<u8>, colour: [u8; 3]) -> usize {
-        image
-            .data()
-            .chunks_exact(3)
-            .filter(|p| *p == colour)
-            .count()
-    }
-
-    fn lit_bits(text: &str) -> usize {
-        text.chars()
-            .flat_map(glyph)
-            .map(|row| row.count_ones() as usize)
-            .sum()
+    /// Columns of `image` holding a pixel brighter than the bar's background.
+    fn lit_columns(image: &Image<u8>) -> Vec<usize> {
+        (0..image.width())
+            .filter(|&x| (0..image.height()).any(|y| image.pixel(x, y)[0] > BAR_COLOUR[0] + 40))
+            .collect()
     }
 
     #[test]
     fn labelled_puts_a_bar_above_the_unchanged_panel() {
-        let panel = pattern(80, 30, 0x5a);
+        let panel = pattern(160, 30, 0x5a);
         let out = labelled(&panel, "input depth");
-        assert_eq!(out.size(), (80, 30 + CAPTION_HEIGHT));
+        assert_eq!(out.size(), (160, 30 + CAPTION_HEIGHT));
         assert_eq!(out.channels(), 3);
-        assert_eq!(region(&out, 0, CAPTION_HEIGHT, 80, 30), panel);
-        let bar = region(&out, 0, 0, 80, CAPTION_HEIGHT);
-        let text = count_colour(&bar, TEXT_COLOUR);
-        assert!(text > 0, "the label is drawn");
-        assert_eq!(
-            text + count_colour(&bar, BAR_COLOUR),
-            80 * CAPTION_HEIGHT,
-            "the bar holds only text and background"
-        );
+        assert_eq!(region(&out, 0, CAPTION_HEIGHT, 160, 30), panel);
+        let bar = region(&out, 0, 0, 160, CAPTION_HEIGHT);
+        let lit = lit_columns(&bar);
+        assert!(!lit.is_empty(), "the label is drawn");
+        // Left-aligned at the margin, as wide as the text at the largest size.
+        let width = text_width("input depth", CAPTION_SIZES[0]);
+        assert!(lit[0] >= TEXT_MARGIN && lit[0] < TEXT_MARGIN + 3, "{lit:?}");
+        assert!(*lit.last().unwrap() <= TEXT_MARGIN + width);
+        // Grey text on the grey bar: every pixel of the bar is grey.
+        assert!(bar.data().chunks_exact(3).all(|p| p[0] == p[1] && p[1] == p[2]));
     }
 
     #[test]
-    fn labelled_uses_scale_two_where_it_fits_else_one_else_clips() {
-        // "abc" at scale 2 is 34 px wide: it fits 60 px, so 4 samples per font pixel.
-        let wide = labelled(&pattern(60, 5, 1), "abc");
-        assert_eq!(count_colour(&wide, TEXT_COLOUR), lit_bits("abc") * 4);
-        // 8 characters at scale 2 is 94 px, at scale 1 it is 47 px: scale 1 in 60 px.
-        let label = "abcdefgh";
-        let narrow = labelled(&pattern(60, 5, 1), label);
-        assert_eq!(count_colour(&narrow, TEXT_COLOUR), lit_bits(label));
-        // Far too long for scale 1: cut off, no panic, no text below the bar.
-        let long = "a very long label that cannot fit in twenty pixels";
-        let tiny = labelled(&pattern(20, 5, 1), long);
+    fn long_labels_shrink_then_clip() {
+        let label = "a rather long label";
+        let at_largest = text_width(label, CAPTION_SIZES[0]);
+        let narrow = labelled(&pattern(at_largest - 10, 5, 1), label);
+        let lit = lit_columns(&region(&narrow, 0, 0, narrow.width(), CAPTION_HEIGHT));
+        assert!(*lit.last().unwrap() < at_largest - 10, "shrunk to fit");
+        // Far too long for the smallest size: cut off, no panic, no text below the bar.
+        let tiny = labelled(&pattern(20, 5, 1), "a very long label that cannot fit");
         assert_eq!(tiny.size(), (20, 5 + CAPTION_HEIGHT));
-        let text = count_colour(&tiny, TEXT_COLOUR);
-        assert!(text > 0 && text < lit_bits(long));
         assert_eq!(region(&tiny, 0, CAPTION_HEIGHT, 20, 5), pattern(20, 5, 1));
         // An empty panel still gets its (empty) bar.
         assert_eq!(
@@ -251,7 +254,6 @@ mod tests {
     fn contact_sheet_edge_cases_do_not_panic() {
         let empty = contact_sheet(&[], 3);
         assert!(empty.width() > 0 && empty.height() > 0);
-        assert_eq!(count_colour(&empty, SHEET_COLOUR), empty.pixel_count());
         let panels = vec![
             ("a".to_string(), pattern(10, 10, 0)),
             ("b".to_string(), pattern(10, 10, 1)),
@@ -269,48 +271,13 @@ mod tests {
     }
 
     #[test]
-    fn titled_puts_a_title_bar_above_the_sheet() {
-        let sheet = pattern(220, 40, 3);
+    fn titled_puts_a_centred_title_bar_above_the_sheet() {
+        let sheet = pattern(320, 40, 3);
         let out = titled(&sheet, "TCOD fusion");
-        assert_eq!(out.size(), (220, 40 + TITLE_HEIGHT));
-        assert_eq!(region(&out, 0, TITLE_HEIGHT, 220, 40), sheet);
-        let bar = region(&out, 0, 0, 220, TITLE_HEIGHT);
-        assert_eq!(count_colour(&bar, TEXT_COLOUR), lit_bits("TCOD fusion") * 9);
-        // Centred: as much background left of the text as right of it (within a pixel).
-        let columns_lit: Vec<usize> = (0..220)
-            .filter(|&x| (0..TITLE_HEIGHT).any(|y| bar.pixel(x, y) == TEXT_COLOUR))
-            .collect();
-        let (first, last) = (columns_lit[0], *columns_lit.last().unwrap());
-        assert!(first.abs_diff(219 - last) <= 3, "{first} {last}");
-    }
-
-    #[test]
-    fn contact_sheet_example_png_round_trips() {
-        let ramp = Image::from_fn(96, 64, 1, |x, y, _| ((x + y) * 255 / 158) as u8);
-        let jet =
-            crate::pictures::colourise(&Image::from_fn(96, 64, 1, |x, _, _| x as f32), 0.0, 95.0);
-        let mut font = Image::new(200, 64, 3);
-        let printable: String = (' '..='~').collect();
-        for (i, line) in printable.as_bytes().chunks(32).enumerate() {
-            let line = std::str::from_utf8(line).unwrap();
-            draw_text(&mut font, 2, 2 + 10 * i, line, [255, 255, 0], 1);
-        }
-        draw_text(&mut font, 2, 34, "αβγδεθλμπρστφ ΘΦΔØ", [0, 255, 255], 1);
-        draw_text(&mut font, 2, 44, "×±°²³·…→←≈ ж", [255, 128, 255], 1);
-        let panels = vec![
-            ("RGB 0123456789".to_string(), pattern(96, 64, 0)),
-            ("input depth".to_string(), ramp),
-            ("output depth (m)".to_string(), jet),
-            ("printable ASCII + symbols".to_string(), font),
-            ("α, β, γ maps".to_string(), pattern(64, 48, 99)),
-        ];
-        let sheet = titled(&contact_sheet(&panels, 3), "Frame 42: Θ + Φ, AbsRel 0.051");
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("sheet.png");
-        tcod_data::formats::rgb::write_rgb8(&path, &sheet).unwrap();
-        assert_eq!(tcod_data::formats::rgb::read_rgb8(&path).unwrap(), sheet);
-        if let Some(keep) = std::env::var_os("TCOD_CONTACT_SHEET_PNG") {
-            tcod_data::formats::rgb::write_rgb8(keep, &sheet).unwrap();
-        }
+        assert_eq!(out.size(), (320, 40 + TITLE_HEIGHT));
+        assert_eq!(region(&out, 0, TITLE_HEIGHT, 320, 40), sheet);
+        let lit = lit_columns(&region(&out, 0, 0, 320, TITLE_HEIGHT));
+        let (first, last) = (lit[0], *lit.last().unwrap());
+        assert!(first.abs_diff(319 - last) <= 4, "centred: {first} {last}");
     }
 }

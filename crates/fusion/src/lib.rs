@@ -6,8 +6,10 @@
 //! for the burn networks of `tcod_nets` and by the test doubles of [`doubles`].
 
 pub mod alignment;
+pub mod animation;
 pub mod blending;
 pub mod bundle;
+pub mod colour_bar;
 pub mod config;
 pub mod contact_sheet;
 pub mod doubles;
@@ -16,10 +18,13 @@ pub mod font;
 pub mod fuser;
 mod nets_adapter;
 pub mod networks;
+pub mod picture_error;
 pub mod pictures;
+pub mod plot_canvas;
 pub mod point_cloud;
 pub mod prior;
 pub mod update;
+pub mod video;
 
 pub use config::{ConfigError, FusionConfig, ScaleAlignmentConfig};
 pub use error::FusionError;

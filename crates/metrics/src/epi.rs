@@ -134,20 +134,24 @@ impl EpiSlices {
         })
     }
 
-    /// Renders the picture, each frame `rows_per_frame` pixels tall.
-    pub fn render(&self, rows_per_frame: usize) -> Result<Image<u8>, EpiError> {
+    /// The image row the slices were taken from.
+    pub fn row(&self) -> usize {
+        self.row
+    }
+
+    /// Frames collected so far.
+    pub fn frames(&self) -> usize {
+        self.input.len()
+    }
+
+    /// The three panels (input, output, ground truth), each frame `rows_per_frame` pixels
+    /// tall, coloured over [`EpiSlices::depth_range`].
+    pub fn render_panels(&self, rows_per_frame: usize) -> Result<[Image<u8>; 3], EpiError> {
         let width = self.width.ok_or(EpiError::NoFrames)?;
-        let frames = self.input.len();
         let rows_per_frame = rows_per_frame.max(1);
-        let panel_height = frames * rows_per_frame;
-        let height = 3 * panel_height + 2 * SEPARATOR;
         let (low, high) = self.depth_range().unwrap_or((0.0, 1.0));
-        let mut picture = Image::filled(width, height, 3, 255u8);
-        for (p, panel) in [&self.input, &self.output, &self.truth]
-            .into_iter()
-            .enumerate()
-        {
-            let top = p * (panel_height + SEPARATOR);
+        let render = |panel: &Vec<Vec<f32>>| {
+            let mut picture = Image::new(width, panel.len() * rows_per_frame, 3);
             for (t, values) in panel.iter().enumerate() {
                 for (x, &d) in values.iter().enumerate() {
                     let colour = if is_valid_depth(d) {
@@ -157,11 +161,31 @@ impl EpiSlices {
                     };
                     for r in 0..rows_per_frame {
                         picture
-                            .pixel_mut(x, top + t * rows_per_frame + r)
+                            .pixel_mut(x, t * rows_per_frame + r)
                             .copy_from_slice(&colour);
                     }
                 }
             }
+            picture
+        };
+        Ok([
+            render(&self.input),
+            render(&self.output),
+            render(&self.truth),
+        ])
+    }
+
+    /// Renders the picture, each frame `rows_per_frame` pixels tall: the three panels of
+    /// [`EpiSlices::render_panels`] stacked, white bars between them.
+    pub fn render(&self, rows_per_frame: usize) -> Result<Image<u8>, EpiError> {
+        let panels = self.render_panels(rows_per_frame)?;
+        let (width, panel_height) = panels[0].size();
+        let height = 3 * panel_height + 2 * SEPARATOR;
+        let mut picture = Image::filled(width, height, 3, 255u8);
+        for (p, panel) in panels.iter().enumerate() {
+            let top = p * (panel_height + SEPARATOR);
+            let start = picture.index(0, top, 0);
+            picture.data_mut()[start..start + panel.data().len()].copy_from_slice(panel.data());
         }
         Ok(picture)
     }
