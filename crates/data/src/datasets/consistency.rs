@@ -69,6 +69,26 @@ pub fn median_error(
     median(&mut all)
 }
 
+/// The mean over `pairs` of the relative errors capped at `cap`: smoother in the poses than
+/// the median (which steps from point to point), and still robust to outliers.
+pub fn capped_mean_error(
+    depths: &[DepthMap],
+    poses: &[Pose],
+    intrinsics: &Intrinsics,
+    pairs: &[(usize, usize)],
+    cap: f32,
+) -> Option<f64> {
+    let mut sum = 0.0f64;
+    let mut count = 0usize;
+    for &(a, b) in pairs {
+        for e in pair_errors(&depths[a], &depths[b], intrinsics, &poses[a], &poses[b]) {
+            sum += e.min(cap) as f64;
+            count += 1;
+        }
+    }
+    (count >= MIN_POINTS).then(|| sum / count as f64)
+}
+
 fn median(values: &mut [f32]) -> Option<f64> {
     if values.len() < MIN_POINTS {
         return None;
@@ -130,7 +150,8 @@ pub fn scale_translations(poses: &[Pose], scale: f64) -> Vec<Pose> {
 
 /// The factor `s` on the poses' translations that makes the depth maps most consistent
 /// (COLMAP models have an arbitrary scale), searched over 10⁻³…10³: a log grid, then golden
-/// section on the best bracket. Returns `(s, median error)`, or `None` when nothing lands.
+/// section on the best bracket, minimising the mean relative error capped at 5 %. Returns
+/// `(s, median error at s)`, or `None` when nothing lands.
 pub fn best_translation_scale(
     depths: &[DepthMap],
     poses: &[Pose],
@@ -138,11 +159,12 @@ pub fn best_translation_scale(
     pairs: &[(usize, usize)],
 ) -> Option<(f64, f64)> {
     let error_at = |log_s: f64| {
-        median_error(
+        capped_mean_error(
             depths,
             &scale_translations(poses, 10f64.powf(log_s)),
             intrinsics,
             pairs,
+            0.05,
         )
         .unwrap_or(f64::INFINITY)
     };
@@ -173,12 +195,14 @@ pub fn best_translation_scale(
         }
     }
     let (log_s, error) = if fc <= fd { (c, fc) } else { (d, fd) };
-    let (log_s, error) = if error <= errors[best] {
-        (log_s, error)
+    let log_s = if error <= errors[best] {
+        log_s
     } else {
-        (grid[best], errors[best])
+        grid[best]
     };
-    Some((10f64.powf(log_s), error))
+    let scale = 10f64.powf(log_s);
+    let median = median_error(depths, &scale_translations(poses, scale), intrinsics, pairs)?;
+    Some((scale, median))
 }
 
 /// Pairs of the first `frames` frames worth comparing: each with the next one and with the one
