@@ -48,4 +48,8 @@ pub enum PictureError {
     Frame { frame: usize, what: String },
     #[error(transparent)]
     Epi(#[from] tcod_metrics::epi::EpiError),
+    #[error(transparent)]
+    Data(#[from] tcod_data::DataError),
+    #[error(transparent)]
+    Eval(#[from] tcod_metrics::evaluate::EvalError),
 }

@@ -341,7 +341,9 @@ pub fn depth_picture(maps: &DepthMaps, range: DepthRange, title: &str) -> (Image
         .map(|(label, image)| Panel::new(label, scale.apply(&image)))
         .collect();
     let (sheet, layout) = arrange(&panels, Direction::Row, &[range.scale()]);
-    (titled(&sheet, title), shifted(layout, crate::contact_sheet::TITLE_HEIGHT))
+    let titled = with_titles(&sheet, &[title]);
+    let rows = titled.height() - sheet.height();
+    (titled, shifted(layout, rows))
 }
 
 /// α | β | γ with their colour bar(s): one 0–1 bar when β's bound is 1, else one for α and
@@ -368,7 +370,56 @@ pub fn weights_picture(
     ];
     let bars = if shared { vec![unit] } else { vec![unit, beta_scale] };
     let (sheet, layout) = arrange(&panels, Direction::Row, &bars);
-    (titled(&sheet, title), shifted(layout, crate::contact_sheet::TITLE_HEIGHT))
+    let titled = with_titles(&sheet, &[title]);
+    let rows = titled.height() - sheet.height();
+    (titled, shifted(layout, rows))
+}
+
+/// The bound of β for its colour scale: `max_w` (w_p in units of ρ), or 1 when the prior's
+/// confidence is normalised; α and γ lie in [0, 1].
+pub fn beta_bound(config: &crate::FusionConfig) -> f32 {
+    if config.normalise_prior_confidence {
+        1.0
+    } else {
+        config.max_confidence
+    }
+}
+
+/// Writes `DIR/NAME.png` (RGB | input | prior | fused (| ground truth), depth bar) and
+/// `DIR/NAME_weights.png` (α | β | γ, weight bars) of frame `index` of `count`.
+#[allow(clippy::too_many_arguments)]
+pub fn write_frame_pictures(
+    dir: &std::path::Path,
+    name: &str,
+    (index, count): (usize, usize),
+    rgb: &Image<f32>,
+    input: &DepthMap,
+    out: &crate::FrameOutput,
+    truth: Option<&DepthMap>,
+    range: DepthRange,
+    beta_max: f32,
+) -> Result<(), crate::picture_error::PictureError> {
+    let maps = DepthMaps {
+        rgb,
+        input,
+        prior: Some(&out.prior_depth),
+        output: &out.fused,
+        truth,
+    };
+    let title = format!(
+        "frame {name} ({} of {count}): depth in metres, one colour scale for the whole sequence",
+        index + 1
+    );
+    let (depths, _) = depth_picture(&maps, range, &title);
+    let write = |path: std::path::PathBuf, picture: &Image<u8>| {
+        tcod_data::formats::rgb::write_rgb8(&path, picture).map_err(crate::picture_error::PictureError::from)
+    };
+    write(dir.join(format!("{name}.png")), &depths)?;
+    let title = format!(
+        "frame {name}: α = Θ's weight of the input (1 = moved or no prior); β, γ = Φ's confidences"
+    );
+    let (weights, _) = weights_picture(&out.alpha, &out.beta, &out.gamma, beta_max, &title);
+    write(dir.join(format!("{name}_weights.png")), &weights)
 }
 
 /// Columns stretched `k`-fold (EPI bands keep their time axis, `rows_per_frame` per frame).

@@ -8,8 +8,11 @@
 
 use std::path::{Path, PathBuf};
 
+use tcod_data::Sequence;
 use tcod_geometry::{DepthMap, Image};
+use tcod_metrics::align::{align_to_truth, Alignment};
 use tcod_metrics::masks::DepthLimits;
+use tcod_metrics::source::SequenceFrames;
 use tcod_metrics::optical_flow::{estimate_flow, to_grey, TvL1Params};
 use tcod_metrics::temporal::warp_consistency;
 
@@ -19,6 +22,28 @@ use crate::pictures::{comparison_frame, DepthRange, FrameConsistency, PanelScale
 
 /// Frames per second of the comparisons: slow enough to follow a flickering region.
 pub const DEFAULT_FPS: f32 = 8.0;
+/// The animated comparison in an output folder of `tcod infer`.
+pub const COMPARISON_FILE: &str = "comparison.png";
+/// Caption of the fused output's panel.
+pub const FUSED_LABEL: &str = "fused depth d_o";
+
+/// The MP4 beside an animated comparison (same name, `.mp4`).
+pub fn mp4_beside(animation: &Path) -> PathBuf {
+    animation.with_extension("mp4")
+}
+
+/// One colour scale for a whole sequence: the 2nd–98th percentile of its input depths (every
+/// 7th pixel of every frame).
+pub fn sequence_depth_range(sequence: &Sequence) -> Result<DepthRange, PictureError> {
+    let mut samples = Vec::new();
+    for i in 0..sequence.frame_count() {
+        samples.extend(DepthRange::sample(&sequence.read_depth(i)?, 7));
+    }
+    DepthRange::from_samples(samples).ok_or_else(|| PictureError::Format {
+        path: sequence.dir().to_path_buf(),
+        what: "no valid input depth to picture".into(),
+    })
+}
 
 /// What a comparison video shows.
 #[derive(Clone, Debug)]
@@ -100,6 +125,49 @@ impl ComparisonVideo {
             previous: None,
             sums: [(0.0, 0); 2],
         })
+    }
+
+    /// The comparison of `sequence` at `path` (an animated PNG), with an MP4 beside it when
+    /// `ffmpeg` is on PATH and a ground-truth panel when the sequence has gt/.
+    pub fn for_sequence(
+        path: &Path,
+        sequence: &Sequence,
+        range: DepthRange,
+        output_label: &str,
+    ) -> Result<Self, PictureError> {
+        let mp4 = crate::animation::find_ffmpeg().map(|_| mp4_beside(path));
+        let settings = VideoSettings {
+            frames: sequence.frame_count(),
+            fps: DEFAULT_FPS,
+            range,
+            frame_size: sequence.size(),
+            truth: sequence.has_gt(),
+            output_label: output_label.to_string(),
+        };
+        Self::create(path, mp4.as_deref(), settings)
+    }
+
+    /// Adds frame `index` of `sequence` with its colour, input and output depth; its ground
+    /// truth and the previous frame's flow are read from the sequence where it has them.
+    pub fn push_sequence_frame(
+        &mut self,
+        sequence: &Sequence,
+        index: usize,
+        rgb: &Image<f32>,
+        input: &DepthMap,
+        output: &DepthMap,
+    ) -> Result<FrameConsistency, PictureError> {
+        let truth = if self.settings.truth {
+            sequence.read_gt(index)?
+        } else {
+            None
+        };
+        let flow = if index > 0 && sequence.has_flow() {
+            sequence.read_flow(index - 1)?
+        } else {
+            None
+        };
+        self.push(rgb, input, output, truth.as_ref(), flow.as_ref())
     }
 
     /// Adds the next frame: its colour (RGB in [0, 1]), input and output depth, ground truth
@@ -214,4 +282,34 @@ impl ComparisonVideo {
             },
         })
     }
+}
+
+/// The comparison of a scored prediction (`tcod eval --video`): RGB | input | the prediction
+/// after `alignment` | ground truth, over the whole sequence. `progress(done, total)` after
+/// each frame.
+pub fn write_prediction_comparison(
+    path: &Path,
+    source: &SequenceFrames,
+    alignment: Alignment,
+    limits: &DepthLimits,
+    output_label: &str,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<VideoFiles, PictureError> {
+    let sequence = source.sequence();
+    let range = sequence_depth_range(sequence)?;
+    let mut video = ComparisonVideo::for_sequence(path, sequence, range, output_label)?;
+    let frames = sequence.frame_count();
+    for index in 0..frames {
+        let rgb = sequence.read_rgb(index)?;
+        let input = source.read_input_depth(index)?;
+        let truth = source.read_truth(index)?;
+        let (output, _) = align_to_truth(&source.read_prediction(index)?, &truth, alignment, limits)
+            .map_err(|e| PictureError::Frame {
+                frame: index,
+                what: format!("aligning the prediction: {e}"),
+            })?;
+        video.push_sequence_frame(sequence, index, &rgb, &input, &output)?;
+        progress(index + 1, frames);
+    }
+    video.finish()
 }
