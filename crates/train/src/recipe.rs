@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use tcod_fusion::FusionConfig;
 
 use crate::augment::Augmentation;
+use crate::samples::dataset_source::SourceConfig;
 use crate::samples::{PhiInput, SampleSettings};
 
 /// Which network a recipe trains.
@@ -73,6 +74,9 @@ pub struct DataConfig {
     pub validation_sequences: Vec<String>,
     /// Synthetic scenes rendered on the fly, in addition to (or instead of) `sequences`.
     pub synthetic: Option<SyntheticData>,
+    /// Data sets read in their own layouts (`[[data.sources]]`: FlyingThings3D, Sintel,
+    /// ScanNet, COLMAP, native and Blender folders), in addition to the above.
+    pub sources: Vec<SourceConfig>,
     /// What Φ trains on: `fused` (d_f of a trained Θ, the paper's) or `depth` (d_t).
     pub phi_input: PhiInput,
     /// Loader threads making samples ahead of the training step.
@@ -88,6 +92,7 @@ impl Default for DataConfig {
             sequences: Vec::new(),
             validation_sequences: Vec::new(),
             synthetic: None,
+            sources: Vec::new(),
             phi_input: PhiInput::Fused,
             workers: 2,
             cache_frames: 64,
@@ -340,6 +345,9 @@ impl Recipe {
         self.fusion.validate().map_err(|e| format!("fusion: {e}"))?;
         if let Some(synthetic) = &self.data.synthetic {
             synthetic.validate()?;
+        }
+        for source in &self.data.sources {
+            source.validate()?;
         }
         Ok(())
     }

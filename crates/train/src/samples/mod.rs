@@ -10,6 +10,7 @@
 //! Everything random about a sample is drawn from one generator seeded by
 //! `(seed, epoch, index)`, so a resumed run sees the very same samples.
 
+pub mod dataset_source;
 pub mod export;
 pub mod phi;
 pub mod reproject;

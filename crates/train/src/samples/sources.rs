@@ -1,4 +1,5 @@
-//! The training and validation sources a recipe's `[data]` section names.
+//! The training and validation sources a recipe's `[data]` section names: native folders,
+//! synthetic scenes and the data sets of `[[data.sources]]`.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -7,6 +8,7 @@ use tcod_data::synth::estimator::Estimator;
 use tcod_data::synth::generate::{Preset, SynthOptions};
 use tcod_data::synth::render::RenderSettings;
 
+use super::dataset_source::open_dataset_sources;
 use super::source::{
     expand_sequence_paths, FrameCache, NativeSource, SequenceSource, SyntheticSource,
 };
@@ -52,6 +54,14 @@ pub fn open_sources(data: &DataConfig) -> Result<Sources, SampleError> {
         let (training, validation) = synthetic_sources(synthetic, &cache)?;
         sources.training.extend(training);
         sources.validation.extend(validation);
+    }
+    for config in &data.sources {
+        let opened = open_dataset_sources(config, &cache)?;
+        if config.validation {
+            sources.validation.extend(opened);
+        } else {
+            sources.training.extend(opened);
+        }
     }
     Ok(sources)
 }
