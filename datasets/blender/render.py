@@ -23,6 +23,9 @@ Output, per sequence `DIR/seq_NNNN/`:
         dynamic/NNNNNN.png  mask of the moving figures (255 = figure)
         flow/NNNNNN.flo forward optical flow t -> t+1 in pixels (not for the last frame)
 
+`DIR/probe.json` records what the probe (below) measured. `--describe-only` writes the
+scene.json files without rendering.
+
 There is no `depth/`: the estimated depth d_t is made later, by an estimator the user runs on
 the renders or by tcod's simulator at training time. `sequence.json` is written last, so an
 interrupted sequence never looks complete; a rerun skips complete sequences and renders the
@@ -83,6 +86,11 @@ def parse_args(argv):
     parser.add_argument("--fps", type=float, default=24.0, help="frames per second (24)")
     parser.add_argument(
         "--first", type=int, default=0, help="index of the first sequence, to split a set (0)"
+    )
+    parser.add_argument(
+        "--describe-only",
+        action="store_true",
+        help="write each sequence's scene.json and stop (no rendering, no probe)",
     )
     args = parser.parse_args(argv)
     try:
@@ -1179,16 +1187,27 @@ def sequence_complete(out_dir, scene_spec):
 def main():
     args = parse_args(script_args())
     os.makedirs(args.out, exist_ok=True)
+    if args.describe_only:
+        for index in range(args.first, args.first + args.sequences):
+            out_dir = os.path.join(args.out, f"seq_{index:04d}")
+            os.makedirs(out_dir, exist_ok=True)
+            write_json_atomically(os.path.join(out_dir, "scene.json"), scene_description(args.seed, index, args))
+            print(f"sequence {index}: {out_dir}/scene.json", flush=True)
+        return
     temp_dir = os.path.join(os.path.abspath(args.out), ".render-tmp")
     os.makedirs(temp_dir, exist_ok=True)
     depth_kind, flow_signs = probe_passes(temp_dir)
     print(f"probe: the depth pass holds {'z-depth' if depth_kind == 'z' else 'the distance along the ray'}; "
           f"forward flow = ({flow_signs[0]:+.0f}, {flow_signs[1]:+.0f}) x the vector pass's next-frame "
           "motion (rows flipped to top-down)", flush=True)
+    write_json_atomically(os.path.join(args.out, "probe.json"), {
+        "blender": bpy.app.version_string,
+        "depth_pass": "z-depth" if depth_kind == "z" else "ray distance",
+        "forward_flow_signs": list(flow_signs),
+    })
     total_started = time.time()
     for index in range(args.first, args.first + args.sequences):
         spec = scene_description(args.seed, index, args)
-        spec["probe"] = {"depth_pass": depth_kind, "flow_signs": list(flow_signs)}
         out_dir = os.path.join(args.out, f"seq_{index:04d}")
         if sequence_complete(out_dir, spec):
             print(f"sequence {index}: complete in {out_dir}, skipped", flush=True)
