@@ -29,6 +29,8 @@ pub(crate) enum Command {
     Demo(commands::demo::Args),
     /// Validate a native sequence and measure the reprojection error of its static scene.
     Check(commands::check::Args),
+    /// Convert FlyingThings3D, MPI Sintel, ScanNet or COLMAP data to a native sequence, and check it.
+    Convert(commands::convert::Args),
     /// Generate synthetic sequences with exact ground truth (ray-cast scenes).
     Synth(commands::synth::Args),
     /// Score depth predictions with the paper's temporal and spatial metrics.
@@ -66,6 +68,7 @@ pub(crate) fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
     match command {
         Command::Demo(args) => commands::demo::run(args),
         Command::Check(args) => commands::check::run(args),
+        Command::Convert(args) => commands::convert::run(args),
         Command::Synth(args) => commands::synth::run(args),
         Command::Eval(args) => commands::eval::run(args),
         Command::Model(command) => commands::model::run(command),

@@ -1,0 +1,347 @@
+//! `tcod convert`: a data set as users have it (FlyingThings3D, MPI Sintel, ScanNet, COLMAP)
+//! → a native sequence, then the reprojection check of `tcod check` on the result.
+
+use anyhow::{bail, Context};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use tcod_data::check::{check_sequence_with_progress, CheckOptions, PoseHypothesis};
+use tcod_data::datasets::colmap::{Colmap, ColmapOptions};
+use tcod_data::datasets::estimated::{DepthEncoding, EstimatedDepth, EstimatedFolder};
+use tcod_data::datasets::flyingthings3d::{
+    FlyingThings3D, FlyingThingsOptions, PoseConvention, FOCAL_35MM,
+};
+use tcod_data::datasets::scannet::{ScanNet, ScanNetOptions};
+use tcod_data::datasets::sintel::{Camera, Pass, Sintel};
+use tcod_data::datasets::write::write_native;
+use tcod_data::datasets::DatasetSequence;
+use tcod_data::DepthFormat;
+
+/// Exit status when the conversion is written but the check warns (as `tcod check`'s).
+const EXIT_CHECK_WARNINGS: u8 = 3;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Dataset {
+    /// FlyingThings3D (Scene Flow): --input is the data set root, --scene TRAIN/A/0000.
+    Flyingthings3d,
+    /// MPI Sintel depth/flow training set: --input is the root (holding training/), --scene alley_1.
+    Sintel,
+    /// A ScanNet export (color/, depth/, pose/, intrinsic/): --input is the scene folder.
+    Scannet,
+    /// A COLMAP sparse model with images/ and depth/: --input is the scene folder (lens distortion is rejected: run colmap image_undistorter first).
+    Colmap,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PassArg {
+    /// Flat shading, no motion blur or atmospheric effects.
+    Clean,
+    /// With blur, defocus and atmospheric effects.
+    Final,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum CameraArg {
+    /// The left camera of the stereo rig.
+    Left,
+    /// The right camera.
+    Right,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ConventionArg {
+    /// Camera-to-world matrices in Blender axes (y up, z backward).
+    C2wBlender,
+    /// World-to-camera matrices in Blender axes.
+    W2cBlender,
+    /// Camera-to-world matrices in OpenCV axes.
+    C2wOpencv,
+    /// World-to-camera matrices in OpenCV axes.
+    W2cOpencv,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum EstimatorArg {
+    /// Stereo-like errors (σ ∝ z², flicker, edge fattening, holes).
+    Stereo,
+    /// Monocular-like errors (per-frame scale and shift in inverse depth, blur).
+    Mono,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum DepthFormatArg {
+    /// NumPy float32 (any range).
+    Npy,
+    /// OpenEXR, one float channel Z.
+    Exr,
+    /// 16-bit PNG in millimetres (up to 65.535 m).
+    Png,
+}
+
+const LAYOUTS: &str = "Layouts read:\n\
+  flyingthings3d  ROOT/frames_{clean,final}pass/SPLIT/X/NNNN/{left,right}/FFFF.png, ROOT/disparity/…/FFFF.pfm,\n\
+                  ROOT/camera_data/SPLIT/X/NNNN/camera_data.txt, ROOT/optical_flow/…/into_future/… (optional).\n\
+                  depth = focal × 1.0 / disparity (focal 1050 px; --dataset-focal 450 for Driving's 15 mm).\n\
+                  The pose direction and axes of camera_data.txt are decided by reprojection consistency of\n\
+                  the first frames (printed; a warning when no reading is clearly best) unless --pose-convention.\n\
+  sintel          ROOT/training/{clean,final}/SCENE/frame_NNNN.png, training/depth/SCENE/*.dpt,\n\
+                  training/camdata_left/SCENE/*.cam, training/flow/SCENE/*.flo (left camera only).\n\
+  scannet         SCENE/color/N.jpg, SCENE/depth/N.png (mm), SCENE/pose/N.txt (camera-to-world),\n\
+                  SCENE/intrinsic/intrinsic_depth.txt. Frames with non-finite poses are skipped (named).\n\
+                  Colour is resized to the depth resolution (or --size), intrinsics scaled. The sensor depth\n\
+                  is the ground truth and, unless --estimated/--estimator, the estimated depth.\n\
+  colmap          SCENE/sparse/0|sparse|. with cameras.txt+images.txt or cameras.bin+images.bin,\n\
+                  SCENE/images/, SCENE/depth/STEM.EXT (the estimated depth, or --estimated DIR), SCENE/gt/ optional.\n\
+                  PINHOLE, SIMPLE_PINHOLE and OPENCV cameras; lens distortion is REJECTED, not undistorted:\n\
+                  run `colmap image_undistorter` first. The model's arbitrary scale is aligned to the depth\n\
+                  maps (translations rescaled by reprojection consistency) unless --no-scale-alignment.\n\n\
+Estimated depth d_t: --estimated DIR holds DIR/<frame name>.{exr,npy,pfm,dpt,png} of any estimator\n\
+(depth in metres; --inverse for inverse depth; --disparity --baseline B --focal F for disparity),\n\
+or --estimator stereo|mono simulates an estimate from the ground truth.\n\n\
+Exit status: 0 when written and the check has no warnings, 3 when written with warnings, 1 on an error.";
+
+/// Arguments of `tcod convert`.
+#[derive(clap::Args)]
+#[command(
+    after_help = "The layouts read, the estimated-depth options and the exit status: see --help.",
+    after_long_help = LAYOUTS
+)]
+pub struct Args {
+    /// The data set's layout.
+    #[arg(long = "from", value_enum)]
+    pub from: Dataset,
+    /// The data set root (flyingthings3d, sintel) or the scene folder (scannet, colmap).
+    #[arg(long)]
+    pub input: PathBuf,
+    /// The scene: TRAIN/A/0000 for FlyingThings3D, a scene name such as alley_1 for Sintel.
+    #[arg(long)]
+    pub scene: Option<String>,
+    /// Rendering pass (FlyingThings3D, Sintel). Default: clean for FlyingThings3D, final for Sintel.
+    #[arg(long = "pass", value_enum)]
+    pub pass: Option<PassArg>,
+    /// Camera of the stereo pair (FlyingThings3D; Sintel's depth set has the left one only).
+    #[arg(long, value_enum, default_value_t = CameraArg::Left)]
+    pub camera: CameraArg,
+    /// A folder of precomputed estimated maps, DIR/<frame name>.{exr,npy,pfm,dpt,png}.
+    #[arg(long, conflicts_with = "estimator")]
+    pub estimated: Option<PathBuf>,
+    /// The maps of --estimated are disparities in pixels (needs --baseline and --focal).
+    #[arg(long, requires_all = ["estimated", "baseline", "focal"], conflicts_with = "inverse")]
+    pub disparity: bool,
+    /// Stereo baseline of --disparity, in metres.
+    #[arg(long, requires = "disparity")]
+    pub baseline: Option<f64>,
+    /// Focal length of --disparity, in pixels.
+    #[arg(long, requires = "disparity")]
+    pub focal: Option<f64>,
+    /// The maps of --estimated are inverse depth (1/m).
+    #[arg(long, requires = "estimated")]
+    pub inverse: bool,
+    /// Simulate the estimated depth from the ground truth instead.
+    #[arg(long, value_enum)]
+    pub estimator: Option<EstimatorArg>,
+    /// Seed of --estimator.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output size WIDTHxHEIGHT (ScanNet; default: the depth resolution, 640x480).
+    #[arg(long, value_parser = parse_size)]
+    pub size: Option<(usize, usize)>,
+    /// Focal length of the FlyingThings3D cameras, pixels (1050; 450 for the 15 mm Driving subset).
+    #[arg(long, default_value_t = FOCAL_35MM)]
+    pub dataset_focal: f64,
+    /// How FlyingThings3D's camera_data.txt matrices are meant, instead of deciding it from the data.
+    #[arg(long, value_enum)]
+    pub pose_convention: Option<ConventionArg>,
+    /// COLMAP: the images folder (default SCENE/images).
+    #[arg(long)]
+    pub images: Option<PathBuf>,
+    /// COLMAP: keep the model's own scale instead of aligning it to the depth maps.
+    #[arg(long)]
+    pub no_scale_alignment: bool,
+    /// Encoding of the written depth/ and gt/.
+    #[arg(long, value_enum, default_value_t = DepthFormatArg::Npy)]
+    pub depth_format: DepthFormatArg,
+    /// The native sequence folder to write (must not exist or be empty).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+fn parse_size(text: &str) -> Result<(usize, usize), String> {
+    let (w, h) = text
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("{text:?} is not WIDTHxHEIGHT"))?;
+    let parse = |s: &str| s.trim().parse::<usize>().ok().filter(|&v| v > 0);
+    match (parse(w), parse(h)) {
+        (Some(w), Some(h)) => Ok((w, h)),
+        _ => Err(format!(
+            "{text:?} is not WIDTHxHEIGHT with positive numbers"
+        )),
+    }
+}
+
+fn estimated_folder(args: &Args) -> anyhow::Result<Option<EstimatedFolder>> {
+    let Some(dir) = &args.estimated else {
+        return Ok(None);
+    };
+    let encoding = if args.disparity {
+        DepthEncoding::Disparity {
+            baseline: args.baseline.context("--disparity needs --baseline")?,
+            focal: args.focal.context("--disparity needs --focal")?,
+        }
+    } else if args.inverse {
+        DepthEncoding::Inverse
+    } else {
+        DepthEncoding::Depth
+    };
+    Ok(Some(EstimatedFolder::new(dir, encoding)?))
+}
+
+fn open_reader(args: &Args) -> anyhow::Result<Box<dyn DatasetSequence>> {
+    let scene = || {
+        args.scene
+            .clone()
+            .with_context(|| format!("--from {:?} needs --scene", args.from))
+    };
+    let pass = |default: Pass| match args.pass {
+        Some(PassArg::Clean) => Pass::Clean,
+        Some(PassArg::Final) => Pass::Final,
+        None => default,
+    };
+    let camera = match args.camera {
+        CameraArg::Left => Camera::Left,
+        CameraArg::Right => Camera::Right,
+    };
+    Ok(match args.from {
+        Dataset::Flyingthings3d => {
+            let options = FlyingThingsOptions {
+                pass: pass(Pass::Clean),
+                camera,
+                focal: args.dataset_focal,
+                convention: args.pose_convention.map(|c| match c {
+                    ConventionArg::C2wBlender => PoseConvention::CameraToWorldBlender,
+                    ConventionArg::W2cBlender => PoseConvention::WorldToCameraBlender,
+                    ConventionArg::C2wOpencv => PoseConvention::CameraToWorldOpenCv,
+                    ConventionArg::W2cOpencv => PoseConvention::WorldToCameraOpenCv,
+                }),
+            };
+            Box::new(FlyingThings3D::open(&args.input, &scene()?, options)?)
+        }
+        Dataset::Sintel => Box::new(Sintel::open(
+            &args.input,
+            &scene()?,
+            pass(Pass::Final),
+            camera,
+        )?),
+        Dataset::Scannet => Box::new(ScanNet::open(
+            &args.input,
+            ScanNetOptions { size: args.size },
+        )?),
+        Dataset::Colmap => Box::new(Colmap::open(
+            &args.input,
+            ColmapOptions {
+                images: args.images.clone(),
+                depth: estimated_folder(args)?,
+                gt: None,
+                align_scale: !args.no_scale_alignment,
+            },
+        )?),
+    })
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    if args.size.is_some() && args.from != Dataset::Scannet {
+        bail!("--size applies to --from scannet only");
+    }
+    let reader = open_reader(&args).with_context(|| {
+        format!(
+            "cannot read {:?} data in {}",
+            args.from,
+            args.input.display()
+        )
+    })?;
+    eprint!("{}", reader.summary());
+    let estimated = match (args.estimator, args.from) {
+        (Some(estimator), _) => EstimatedDepth::simulator(
+            match estimator {
+                EstimatorArg::Stereo => "stereo",
+                EstimatorArg::Mono => "mono",
+            },
+            args.seed,
+        )
+        .map_err(anyhow::Error::msg)?,
+        // COLMAP reads --estimated itself (its depth maps), ScanNet has its sensor.
+        (None, Dataset::Colmap | Dataset::Scannet) if args.estimated.is_none() => {
+            EstimatedDepth::Own
+        }
+        (None, Dataset::Colmap) => EstimatedDepth::Own,
+        (None, _) => match estimated_folder(&args)? {
+            Some(folder) => EstimatedDepth::Folder(folder),
+            None => bail!(
+                "{:?} has no estimated depth of its own: give --estimated DIR (maps of any estimator) or --estimator stereo|mono",
+                args.from
+            ),
+        },
+    };
+    eprintln!("  estimated depth: {}", estimated.describe());
+    let depth_format = match args.depth_format {
+        DepthFormatArg::Npy => DepthFormat::Npy,
+        DepthFormatArg::Exr => DepthFormat::Exr,
+        DepthFormatArg::Png => DepthFormat::Png16,
+    };
+    let progress = ProgressBar::new(reader.frame_count() as u64).with_message("converting");
+    progress.set_style(
+        ProgressStyle::with_template("{msg} {bar:30} {pos}/{len} frames ({eta})")
+            .expect("the progress template is valid"),
+    );
+    let sequence = write_native(
+        reader.as_ref(),
+        &estimated,
+        &args.out,
+        depth_format,
+        &progress,
+    )
+    .with_context(|| format!("cannot write {}", args.out.display()))?;
+    progress.finish_and_clear();
+    println!(
+        "wrote       {} ({} frames of {}x{})",
+        args.out.display(),
+        sequence.frame_count(),
+        sequence.width(),
+        sequence.height()
+    );
+
+    let check_progress = ProgressBar::new(0).with_message("checking");
+    let report = check_sequence_with_progress(&sequence, &CheckOptions::default(), &check_progress)
+        .with_context(|| format!("cannot check {}", args.out.display()))?;
+    check_progress.finish_and_clear();
+    let percent = |e: Option<f64>| e.map_or("n/a".to_string(), |e| format!("{:.3}%", e * 100.0));
+    println!(
+        "check       median relative reprojection error {} over {} frame pairs, {} points (depth source: {})",
+        percent(report.median_reprojection_error),
+        report.pairs_used,
+        report.points_compared,
+        report.depth_source
+    );
+    let others: Vec<String> = report
+        .hypotheses
+        .iter()
+        .filter(|h| h.hypothesis != PoseHypothesis::AsStored)
+        .map(|h| {
+            format!(
+                "{:?} {}",
+                h.hypothesis,
+                percent(h.median_reprojection_error)
+            )
+        })
+        .collect();
+    println!("            (poses reinterpreted: {})", others.join(", "));
+    if report.warnings.is_empty() {
+        println!("warnings    none");
+        Ok(ExitCode::SUCCESS)
+    } else {
+        for warning in &report.warnings {
+            println!("warning     {warning}");
+        }
+        Ok(ExitCode::from(EXIT_CHECK_WARNINGS))
+    }
+}
