@@ -96,7 +96,7 @@ fn inverted_poses_give_a_large_error_and_say_so() {
     let dir = tempfile::tempdir().unwrap();
     inverted_copy(&room, dir.path());
     let (code, report) = json_report(dir.path());
-    assert_eq!(code, Some(2), "warnings give exit status 2: {report:#}");
+    assert_eq!(code, Some(3), "warnings give exit status 3: {report:#}");
     let error = report["median_reprojection_error"].as_f64().unwrap();
     assert!(error > 0.05, "{error}");
     let warnings = report["warnings"].as_array().unwrap();
@@ -108,7 +108,7 @@ fn inverted_poses_give_a_large_error_and_say_so() {
         "{warnings:?}"
     );
     let text = tcod(&["check", dir.path().to_str().unwrap()]);
-    assert_eq!(text.status.code(), Some(2));
+    assert_eq!(text.status.code(), Some(3));
     assert!(String::from_utf8_lossy(&text.stdout).contains("invert them"));
 }
 

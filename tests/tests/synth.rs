@@ -286,5 +286,5 @@ fn tcod_check_finds_exact_geometry_and_flags_corrupted_poses() {
     let (code, report) = check_json(&corrupted);
     let error = report["median_reprojection_error"].as_f64().unwrap();
     assert!(error > 1e-2, "corrupted poses give only {error}");
-    assert_eq!(code, Some(2), "a large error is a warning");
+    assert_eq!(code, Some(3), "a large error is a warning");
 }

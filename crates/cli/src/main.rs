@@ -52,15 +52,40 @@ pub(crate) enum Command {
     Bench(commands::bench::BenchCommand),
 }
 
+/// Exit status of a command that failed on its input (a file, a value), with a message.
+pub(crate) const EXIT_ERROR: u8 = 1;
+/// Exit status of `tcod check` on a sequence that is valid but draws warnings (2 stays clap's
+/// usage errors).
+pub(crate) const EXIT_WARNINGS: u8 = 3;
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match dispatch(cli.command) {
         Ok(code) => code,
         Err(error) => {
-            eprintln!("error: {error:#}");
-            ExitCode::from(1)
+            eprintln!("error: {}", error_message(&error));
+            ExitCode::from(EXIT_ERROR)
         }
     }
+}
+
+/// The error and its causes, joined by ": ", leaving out a cause whose text the message before
+/// it already holds (many errors repeat their cause in their own message).
+pub(crate) fn error_message(error: &anyhow::Error) -> String {
+    let mut message = String::new();
+    let mut previous = String::new();
+    for cause in error.chain() {
+        let text = cause.to_string();
+        if text.is_empty() || previous.contains(&text) {
+            continue;
+        }
+        if !message.is_empty() {
+            message.push_str(": ");
+        }
+        message.push_str(&text);
+        previous = text;
+    }
+    message
 }
 
 /// Runs one subcommand.

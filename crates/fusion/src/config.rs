@@ -128,6 +128,9 @@ impl Default for FusionConfig {
     }
 }
 
+/// The most bytes a fusion settings file may have (a real one holds a few hundred).
+pub const MAX_CONFIG_BYTES: u64 = 16 << 20;
+
 /// A configuration that cannot run, or a file that does not hold one.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -137,17 +140,17 @@ pub enum ConfigError {
         value: String,
         problem: &'static str,
     },
-    #[error("cannot read fusion config {path}: {source}")]
+    // The causes are part of these messages, so they are not also returned from `source()`
+    // (an error chain printer would show them twice).
+    #[error("cannot read fusion config {}: {error}", path.display())]
     Read {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        error: std::io::Error,
     },
-    #[error("fusion config {path} is not valid TOML for FusionConfig: {source}")]
+    #[error("fusion config {} is not valid TOML for the fusion settings: {error}", path.display())]
     Parse {
         path: PathBuf,
-        #[source]
-        source: Box<toml::de::Error>,
+        error: Box<toml::de::Error>,
     },
 }
 
@@ -256,13 +259,16 @@ impl FusionConfig {
 
     /// Reads and validates a TOML file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        let text =
+            tcod_data::formats::read_text_bounded(path, MAX_CONFIG_BYTES).map_err(|error| {
+                ConfigError::Read {
+                    path: path.to_path_buf(),
+                    error,
+                }
+            })?;
+        let config = Self::from_toml_str(&text).map_err(|error| ConfigError::Parse {
             path: path.to_path_buf(),
-            source,
-        })?;
-        let config = Self::from_toml_str(&text).map_err(|source| ConfigError::Parse {
-            path: path.to_path_buf(),
-            source: Box::new(source),
+            error: Box::new(error),
         })?;
         config.validate()?;
         Ok(config)

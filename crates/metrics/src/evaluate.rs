@@ -95,12 +95,13 @@ pub enum EvalError {
         expected: (usize, usize, usize),
         found: (usize, usize, usize),
     },
-    #[error("frame {frame}: cannot align the prediction: {source}")]
-    Align { frame: String, source: AlignError },
-    #[error("frame pair {frame}: {source}")]
-    Ssim { frame: String, source: SsimError },
-    #[error("frame pair {frame}: optical flow: {source}")]
-    Flow { frame: String, source: FlowError },
+    // The causes are part of these messages, so they are not also returned from `source()`.
+    #[error("frame {frame}: cannot align the prediction: {error}")]
+    Align { frame: String, error: AlignError },
+    #[error("frame pair {frame}: {error}")]
+    Ssim { frame: String, error: SsimError },
+    #[error("frame pair {frame}: optical flow: {error}")]
+    Flow { frame: String, error: FlowError },
     #[error("no frame has a pixel where prediction and ground truth are both valid")]
     NoValidPixels,
     #[error("no frame pair has a pixel that passes the {metric} mask")]
@@ -126,6 +127,17 @@ pub enum EvalError {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Report {
     pub frames: usize,
+    /// Frames with at least one pixel where prediction and ground truth are both valid.
+    #[serde(default)]
+    pub scored_frames: usize,
+    /// Of the pixels with valid ground truth (within the depth limit), the fraction whose
+    /// prediction is valid too: the pixels the spatial metrics score.
+    #[serde(default)]
+    pub scored_pixel_fraction: f64,
+    /// Frames with no scored pixel (an all-NaN or all-zero prediction, say): they drop out of
+    /// the spatial metrics, and the pairs they are in score only where the prediction is valid.
+    #[serde(default)]
+    pub skipped_frames: Vec<String>,
     pub opw: f64,
     pub sc: f64,
     pub rtc: f64,
@@ -223,9 +235,9 @@ fn prepare(
         options.alignment,
         &options.limits,
     )
-    .map_err(|source| EvalError::Align {
+    .map_err(|error| EvalError::Align {
         frame: frame.name.clone(),
-        source,
+        error,
     })?;
     Ok(Prepared {
         frame: EvalFrame {
@@ -233,6 +245,32 @@ fn prepare(
             ..frame
         },
     })
+}
+
+/// How much of the ground truth a prediction covers, frame by frame.
+#[derive(Default)]
+struct Coverage {
+    scored: usize,
+    truth: usize,
+    skipped: Vec<String>,
+}
+
+impl Coverage {
+    fn add(&mut self, frame: &EvalFrame, limits: &DepthLimits) {
+        let truth = frame.truth.data();
+        let prediction = frame.prediction.data();
+        let valid_truth = truth.iter().filter(|&&t| limits.accepts_truth(t)).count();
+        let scored = truth
+            .iter()
+            .zip(prediction)
+            .filter(|&(&t, &p)| limits.accepts_truth(t) && limits.accepts_prediction(p))
+            .count();
+        if scored == 0 {
+            self.skipped.push(frame.name.clone());
+        }
+        self.scored += scored;
+        self.truth += valid_truth;
+    }
 }
 
 /// Scores a sequence. `progress(done, total)` is called after each frame.
@@ -253,19 +291,21 @@ pub fn evaluate(
     let first = source.frame(0)?;
     let size = first.colour.size();
     let mut previous = prepare(first, size, options)?;
+    let mut coverage = Coverage::default();
+    coverage.add(&previous.frame, limits);
     spatial.add_frame(&previous.frame.prediction, &previous.frame.truth, limits);
     progress(1, n);
     for index in 1..n {
         let current = prepare(source.frame(index)?, size, options)?;
         let (a, b) = (&previous.frame, &current.frame);
         let pair = format!("{}→{}", a.name, b.name);
-        let flow_error = |source| EvalError::Flow {
+        let flow_error = |error| EvalError::Flow {
             frame: pair.clone(),
-            source,
+            error,
         };
-        let ssim_error = |source| EvalError::Ssim {
+        let ssim_error = |error| EvalError::Ssim {
             frame: pair.clone(),
-            source,
+            error,
         };
         let flow = match (&a.flow, use_truth_flow) {
             (Some(flow), true) => flow.clone(),
@@ -315,6 +355,7 @@ pub fn evaluate(
             )
             .map_err(ssim_error)?,
         );
+        coverage.add(b, limits);
         spatial.add_frame(&b.prediction, &b.truth, limits);
         previous = current;
         progress(index + 1, n);
@@ -323,6 +364,9 @@ pub fn evaluate(
     let empty = |metric| EvalError::EmptyMask { metric };
     Ok(Report {
         frames: n,
+        scored_frames: n - coverage.skipped.len(),
+        scored_pixel_fraction: coverage.scored as f64 / coverage.truth.max(1) as f64,
+        skipped_frames: coverage.skipped,
         opw: mean_over_pairs(&opw).ok_or(empty("OPW"))?,
         sc: mean_over_pairs(&sc).ok_or(empty("SC"))?,
         rtc: mean_over_pairs(&rtc).ok_or(empty("RTC"))?,

@@ -80,6 +80,17 @@ pub fn format_table(reports: &[NamedReport]) -> String {
                 .max_depth
                 .map_or(String::new(), |m| format!("; max depth {m} m")),
         );
+        for named in reports {
+            let report = &named.report;
+            let _ = writeln!(
+                out,
+                "{}: scored {} of {} frames, {:.1}% of the pixels with valid ground truth",
+                named.name,
+                report.scored_frames,
+                report.frames,
+                100.0 * report.scored_pixel_fraction
+            );
+        }
     }
     out
 }
@@ -169,6 +180,9 @@ mod tests {
     fn report(opw: f64, tcc: f64) -> Report {
         Report {
             frames: 8,
+            scored_frames: 8,
+            scored_pixel_fraction: 1.0,
+            skipped_frames: Vec::new(),
             opw,
             sc: 0.2,
             rtc: 0.5,

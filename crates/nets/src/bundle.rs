@@ -89,6 +89,9 @@ pub struct BundleManifest {
     pub extra: serde_json::Map<String, serde_json::Value>,
 }
 
+/// The most bytes a manifest may have (a real one holds about a kilobyte).
+pub const MAX_MANIFEST_BYTES: u64 = 16 << 20;
+
 impl BundleManifest {
     pub fn new(temporal: NetEntry, spatial: NetEntry) -> Self {
         Self {
@@ -102,7 +105,8 @@ impl BundleManifest {
     /// Reads and checks `DIR/manifest.json`.
     pub fn read(dir: &Path) -> Result<Self, NetError> {
         let path = dir.join(MANIFEST_FILE);
-        let text = fs::read_to_string(&path).map_err(|e| NetError::io(&path, e))?;
+        let text = tcod_data::formats::read_text_bounded(&path, MAX_MANIFEST_BYTES)
+            .map_err(|e| NetError::io(&path, e))?;
         let manifest: BundleManifest =
             serde_json::from_str(&text).map_err(|e| NetError::Manifest {
                 path: path.clone(),

@@ -8,11 +8,11 @@ use crate::kind::NetKind;
 #[derive(Debug, thiserror::Error)]
 pub enum NetError {
     /// The file could not be read or written at all.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        /// Shown in the message, so not also returned from `source()` (printed once).
+        error: std::io::Error,
     },
     /// The file is not a readable checkpoint of the expected format (truncated, corrupted,
     /// another format).
@@ -78,6 +78,23 @@ pub enum NetError {
         key: String,
         dtype: String,
     },
+    /// A weight that is NaN or infinite: the network would compute nothing meaningful.
+    #[error("{}: tensor `{key}` holds {count} non-finite values (NaN or infinity) out of {total}; the weights are corrupt", path.display())]
+    NonFinite {
+        path: PathBuf,
+        key: String,
+        count: usize,
+        total: usize,
+    },
+    /// A weight beyond the range of the precision it is to be stored in.
+    #[error("{}: tensor `{key}` holds {value:e}, beyond the range of {precision} (±{limit:e}); store in f32", path.display())]
+    OutOfRange {
+        path: PathBuf,
+        key: String,
+        value: f32,
+        precision: &'static str,
+        limit: f32,
+    },
     /// A model bundle whose manifest is missing, unreadable or inconsistent.
     #[error("{}: {message}", path.display())]
     Manifest { path: PathBuf, message: String },
@@ -96,10 +113,10 @@ pub enum NetError {
 }
 
 impl NetError {
-    pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub(crate) fn io(path: impl Into<PathBuf>, error: std::io::Error) -> Self {
         Self::Io {
             path: path.into(),
-            source,
+            error,
         }
     }
 

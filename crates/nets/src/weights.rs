@@ -399,6 +399,7 @@ pub struct Checkpoint {
 
 /// Looks at the first bytes of `path` to tell the formats apart.
 pub fn detect_format(path: &Path) -> Result<WeightFormat, NetError> {
+    check_weight_file(path)?;
     let mut head = [0u8; 16];
     let mut file = fs::File::open(path).map_err(|e| NetError::io(path, e))?;
     let mut read = 0;
@@ -440,6 +441,49 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, NetError> {
         WeightFormat::Pytorch => read_pytorch(path),
         WeightFormat::Safetensors => read_safetensors(path),
         WeightFormat::BurnRecord => read_burn_record(path),
+    }
+}
+
+/// The most bytes a weight or tensor file may have (the release's two nets take ~10 MB).
+pub const MAX_WEIGHT_FILE_BYTES: u64 = 4 << 30;
+
+/// Refuses a FIFO, device, directory or oversized file before anything opens it.
+fn check_weight_file(path: &Path) -> Result<(), NetError> {
+    let length =
+        tcod_data::formats::regular_file_length(path).map_err(|e| NetError::io(path, e))?;
+    if length > MAX_WEIGHT_FILE_BYTES {
+        return Err(NetError::io(
+            path,
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!(
+                    "holds {length} bytes, more than the {MAX_WEIGHT_FILE_BYTES} accepted for weights"
+                ),
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// A safetensors error in words (the crate's own names, such as `HeaderTooLarge`, mean nothing
+/// to a user).
+fn describe_safetensors_error(error: &safetensors::SafeTensorError) -> String {
+    use safetensors::SafeTensorError as E;
+    match error {
+        E::HeaderTooLarge => "the header length in the first 8 bytes is larger than any real header (not a safetensors file, or corrupt)".to_string(),
+        E::HeaderTooSmall => "the file is too short to hold a header (truncated)".to_string(),
+        E::InvalidHeaderLength => "the header length in the first 8 bytes runs past the end of the file (truncated or not safetensors)".to_string(),
+        E::InvalidHeader => "the header is not UTF-8 text (not a safetensors file, or corrupt)".to_string(),
+        E::InvalidHeaderDeserialization => "the header is not JSON describing tensors".to_string(),
+        E::JsonError(error) => format!("the header is not JSON describing tensors: {error}"),
+        E::InvalidHeaderStart => "the header does not start with `{` (not a safetensors file)".to_string(),
+        E::InvalidOffset(name) => format!("tensor `{name}` has data offsets outside the file or overlapping another (truncated or corrupt)"),
+        E::TensorInvalidInfo => "a tensor's shape, type and data length do not agree (corrupt)".to_string(),
+        E::MetadataIncompleteBuffer => "the data section is shorter than the tensors the header lists (truncated)".to_string(),
+        E::ValidationOverflow => "a tensor's shape overflows when its size is computed (corrupt)".to_string(),
+        E::TensorNotFound(name) => format!("no tensor `{name}`"),
+        E::InvalidTensorView(dtype, shape, length) => format!("{length} bytes cannot hold a {dtype:?} tensor of shape {shape:?}"),
+        E::IoError(error) => error.to_string(),
     }
 }
 
@@ -537,9 +581,11 @@ fn check_element_count(
 
 fn read_safetensors(path: &Path) -> Result<Checkpoint, NetError> {
     const FORMAT: &str = "safetensors";
-    let bytes = fs::read(path).map_err(|e| NetError::io(path, e))?;
+    check_weight_file(path)?;
+    let bytes = tcod_data::formats::read_bounded(path, MAX_WEIGHT_FILE_BYTES)
+        .map_err(|e| NetError::io(path, e))?;
     let (_, header) = safetensors::SafeTensors::read_metadata(&bytes)
-        .map_err(|e| NetError::format(path, FORMAT, format!("{e:?}")))?;
+        .map_err(|e| NetError::format(path, FORMAT, describe_safetensors_error(&e)))?;
     let metadata = header
         .metadata()
         .clone()
@@ -547,7 +593,7 @@ fn read_safetensors(path: &Path) -> Result<Checkpoint, NetError> {
         .into_iter()
         .collect();
     let file = safetensors::SafeTensors::deserialize(&bytes)
-        .map_err(|e| NetError::format(path, FORMAT, format!("{e:?}")))?;
+        .map_err(|e| NetError::format(path, FORMAT, describe_safetensors_error(&e)))?;
     let mut checkpoint = Checkpoint {
         format: WeightFormat::Safetensors,
         tensors: BTreeMap::new(),
@@ -711,11 +757,15 @@ fn tensors_for_net<N: FusionNetWeights>(
         if entry.role == KeyRole::Ignored {
             continue;
         }
-        let tensor = tensors.remove(&name).ok_or_else(|| NetError::MissingKey {
-            path: path.to_path_buf(),
-            net,
-            key: name.clone(),
-        })?;
+        let Some(tensor) = tensors.remove(&name) else {
+            return Err(absent_tensor_error(
+                path,
+                net,
+                &name,
+                &tensors,
+                &checkpoint.other_tensors,
+            ));
+        };
         let expected = shapes.get(&entry.module).unwrap_or_else(|| {
             panic!("key table names `{}`, which the module lacks", entry.module)
         });
@@ -726,6 +776,15 @@ fn tensors_for_net<N: FusionNetWeights>(
                 key: name,
                 expected: expected.clone(),
                 found: tensor.shape,
+            });
+        }
+        let non_finite = tensor.data.iter().filter(|v| !v.is_finite()).count();
+        if non_finite > 0 {
+            return Err(NetError::NonFinite {
+                path: path.to_path_buf(),
+                key: name,
+                count: non_finite,
+                total: tensor.data.len(),
             });
         }
         if net == NetKind::Temporal && TEMPORAL_LOGIT_KEYS.contains(&entry.release.as_str()) {
@@ -748,6 +807,45 @@ fn tensors_for_net<N: FusionNetWeights>(
         flip_alpha_convention(&mut by_path, &logit_keys);
     }
     Ok(by_path)
+}
+
+/// Why a tensor the network needs is not among the float tensors of the file: it is there but
+/// not a float (an int32 copy), it sits under a wrapper (`{'state_dict': …}`), or it is absent.
+fn absent_tensor_error(
+    path: &Path,
+    net: NetKind,
+    name: &str,
+    floats: &BTreeMap<String, HostTensor>,
+    others: &BTreeMap<String, Vec<usize>>,
+) -> NetError {
+    if others.contains_key(name) {
+        return NetError::DType {
+            path: path.to_path_buf(),
+            key: name.to_string(),
+            dtype: "a non-float type (integer or bool)".to_string(),
+        };
+    }
+    let suffix = format!(".{name}");
+    let wrapped = floats
+        .keys()
+        .chain(others.keys())
+        .find_map(|key| key.strip_suffix(&suffix));
+    if let Some(wrapper) = wrapped {
+        return NetError::format(
+            path,
+            "weights",
+            format!(
+                "the {net} network's tensor `{name}` is stored as `{wrapper}.{name}`: the weights \
+                 are wrapped in a `{wrapper}` entry; save that entry alone (e.g. torch.save(\
+                 checkpoint['{wrapper}'], …))"
+            ),
+        );
+    }
+    NetError::MissingKey {
+        path: path.to_path_buf(),
+        net,
+        key: name.to_string(),
+    }
 }
 
 /// Loads a network from a checkpoint of any format; the norm comes from the file (layer norm
@@ -825,6 +923,38 @@ fn release_tensors<N: FusionNetWeights>(
     Ok(by_release)
 }
 
+/// Refuses to store a NaN or infinity, or a value the precision cannot hold (f16 overflows to
+/// infinity above 65504).
+fn check_storable(
+    path: &Path,
+    key: &str,
+    values: &[f32],
+    precision: Precision,
+) -> Result<(), NetError> {
+    let non_finite = values.iter().filter(|v| !v.is_finite()).count();
+    if non_finite > 0 {
+        return Err(NetError::NonFinite {
+            path: path.to_path_buf(),
+            key: key.to_string(),
+            count: non_finite,
+            total: values.len(),
+        });
+    }
+    if precision == Precision::F16 {
+        let limit = half::f16::MAX.to_f32();
+        if let Some(&value) = values.iter().find(|v| v.abs() > limit) {
+            return Err(NetError::OutOfRange {
+                path: path.to_path_buf(),
+                key: key.to_string(),
+                value,
+                precision: "f16",
+                limit,
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Writes `net` as safetensors with the release key names (no `module.` prefix) and tcod's
 /// metadata (net, norm, α convention).
 pub fn save_safetensors<N: FusionNetWeights>(
@@ -833,6 +963,9 @@ pub fn save_safetensors<N: FusionNetWeights>(
     options: SafetensorsOptions,
 ) -> Result<(), NetError> {
     let tensors = release_tensors(net, options.convention)?;
+    for (name, tensor) in &tensors {
+        check_storable(path, name, &tensor.data, options.precision)?;
+    }
     let encoded: Vec<(String, Vec<usize>, Vec<u8>)> = tensors
         .into_iter()
         .map(|(name, tensor)| {

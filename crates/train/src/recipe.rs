@@ -209,15 +209,16 @@ fn default_true() -> bool {
 /// Problems with a recipe file.
 #[derive(Debug, thiserror::Error)]
 pub enum RecipeError {
-    #[error("{path}: cannot read the recipe: {source}")]
+    // The causes are part of these messages, so they are not also returned from `source()`.
+    #[error("{}: cannot read the recipe: {error}", path.display())]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
-    #[error("{path}: not a valid recipe: {source}")]
+    #[error("{}: not a valid recipe: {error}", path.display())]
     Parse {
         path: PathBuf,
-        source: toml::de::Error,
+        error: toml::de::Error,
     },
     #[error("{path}: {reason}")]
     Invalid { path: PathBuf, reason: String },
@@ -277,13 +278,15 @@ impl Recipe {
 
     /// Reads and validates a recipe from a TOML file.
     pub fn load(path: &Path) -> Result<Self, RecipeError> {
-        let text = std::fs::read_to_string(path).map_err(|source| RecipeError::Io {
-            path: path.to_owned(),
-            source,
+        let text = tcod_data::formats::read_text_bounded(path, 16 << 20).map_err(|error| {
+            RecipeError::Io {
+                path: path.to_owned(),
+                error,
+            }
         })?;
-        let recipe: Recipe = toml::from_str(&text).map_err(|source| RecipeError::Parse {
+        let recipe: Recipe = toml::from_str(&text).map_err(|error| RecipeError::Parse {
             path: path.to_owned(),
-            source,
+            error,
         })?;
         recipe.validate().map_err(|reason| RecipeError::Invalid {
             path: path.to_owned(),

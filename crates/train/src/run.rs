@@ -80,19 +80,20 @@ pub enum TrainError {
     Samples(#[from] crate::samples::SampleError),
     #[error(transparent)]
     Net(#[from] tcod_nets::NetError),
-    #[error("{path}: {source}")]
+    // The cause is part of the message, so it is not also returned from `source()`.
+    #[error("{}: {error}", path.display())]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("training failed: {0}")]
     Failed(String),
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> TrainError + '_ {
-    move |source| TrainError::Io {
+    move |error| TrainError::Io {
         path: path.to_owned(),
-        source,
+        error,
     }
 }
 
@@ -221,7 +222,8 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
         )
         .map_err(io(&out.join("log.jsonl")))?
         .with_devices(shards)
-        .with_log_every(recipe.log_every),
+        .with_log_every(recipe.log_every)
+        .with_validation_hook(curves_hook(&out, &recipe)),
     );
 
     device.seed(recipe.seed);
@@ -566,6 +568,29 @@ impl StopWatch {
         self.done.store(true, std::sync::atomic::Ordering::SeqCst);
         if let Some(thread) = self.thread.take() {
             let _ = thread.join();
+        }
+    }
+}
+
+/// Redraws `RUN/curves.png` after each validation; a failure is reported, never fatal.
+fn curves_hook(out: &Path, recipe: &Recipe) -> impl Fn(&Path) + Send + Sync + 'static {
+    let run = out.to_path_buf();
+    let title = format!(
+        "{} training: {}",
+        match recipe.network {
+            Network::Temporal => "Θ (temporal fusion)",
+            Network::Spatial => "Φ (spatial fusion)",
+        },
+        run.display()
+    );
+    let space = if recipe.inverse_depth {
+        "inverse depth, 1/m"
+    } else {
+        "depth, m"
+    };
+    move |_| {
+        if let Err(error) = crate::curves::write_curves(&run, &title, space) {
+            eprintln!("warning: could not draw the training curves: {error}");
         }
     }
 }

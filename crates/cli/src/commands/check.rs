@@ -27,10 +27,11 @@ pub enum InterpolationArg {
 }
 
 const EXIT_STATUS: &str =
-    "Exit status: 0 when the sequence is valid and there are no warnings, 2 when \
+    "Exit status: 0 when the sequence is valid and there are no warnings, 3 when \
     it is valid but there are warnings (large reprojection error, likely wrong pose convention, \
     little overlap, sparse depth), 1 when it cannot be read (missing or malformed files, wrong \
-    image sizes, invalid poses).";
+    image sizes, invalid poses) or an argument is out of range, 2 on a usage error (unknown \
+    option, missing argument).";
 
 const METHOD: &str = "Method: reads SEQ/sequence.json, checks that every frame file exists and has \
     the size it states, then back-projects the static pixels of each frame (ground-truth depth when \
@@ -69,6 +70,19 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    if let Some(limit) = args.max_error {
+        anyhow::ensure!(
+            limit.is_finite() && limit > 0.0,
+            "--max-error must be a positive fraction (0.02 = 2 %), got {limit}"
+        );
+    }
+    anyhow::ensure!(
+        args.min_overlap.is_finite() && (0.0..=1.0).contains(&args.min_overlap),
+        "--min-overlap must be a fraction between 0 and 1, got {}",
+        args.min_overlap
+    );
+    anyhow::ensure!(args.max_gap >= 1, "--max-gap must be at least 1");
+    anyhow::ensure!(args.max_pairs >= 1, "--max-pairs must be at least 1");
     let seq = Sequence::open(&args.seq)
         .with_context(|| format!("cannot open sequence {}", args.seq.display()))?;
     let options = CheckOptions {
@@ -97,7 +111,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     Ok(if report.warnings.is_empty() {
         ExitCode::SUCCESS
     } else {
-        ExitCode::from(2)
+        ExitCode::from(crate::EXIT_WARNINGS)
     })
 }
 

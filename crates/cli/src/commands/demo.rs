@@ -56,6 +56,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let mut reports = serde_json::Map::new();
+    // What a newcomer should open at the end: the animated comparisons and EPI pictures.
+    let mut pictures: Vec<PathBuf> = Vec::new();
 
     // 1. Synthetic sequences with exact ground truth (reused when already there).
     let sequence_dirs = existing_sequences(&data)?;
@@ -118,7 +120,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "--output".as_ref(),
             output.as_os_str(),
             "--save".as_ref(),
-            "npy,ply,vis".as_ref(),
+            "npy,ply,vis,video".as_ref(),
         ])?;
         let fused_depth = output.join("depth");
         let picture = epi.join(Path::new(name).with_extension("png"));
@@ -139,6 +141,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "--json-out".as_ref(),
             report.as_os_str(),
         ])?;
+        pictures.push(output.join(tcod_fusion::video::COMPARISON_FILE));
+        pictures.push(picture.clone());
         let text = std::fs::read_to_string(&report)
             .with_context(|| format!("reading {}", report.display()))?;
         let value: serde_json::Value =
@@ -154,6 +158,22 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.out.display(),
         eval_path.display()
     );
+    println!("\nopen these to see the result (animated PNGs play in a web browser):");
+    for path in &pictures {
+        let what = if path.ends_with(tcod_fusion::video::COMPARISON_FILE) {
+            "animated comparison, RGB | input | fused | ground truth:"
+        } else {
+            "EPI picture (time runs down; stripes = flicker):"
+        };
+        println!("  {what:<56} {}", path.display());
+    }
+    for network in ["temporal", "spatial"] {
+        let curves = args.out.join(network).join(tcod_train::curves::CURVES_FILE);
+        if curves.is_file() {
+            let what = format!("training curves of the {network} network:");
+            println!("  {what:<56} {}", curves.display());
+        }
+    }
     Ok(ExitCode::SUCCESS)
 }
 
@@ -233,7 +253,7 @@ fn step(args: &[&std::ffi::OsStr]) -> anyhow::Result<()> {
     let argv = std::iter::once(OsString::from("tcod")).chain(args.iter().map(|a| a.to_os_string()));
     let cli = crate::Cli::try_parse_from(argv).context("the demo built a bad command line")?;
     let code = crate::dispatch(cli.command)?;
-    if code != ExitCode::SUCCESS && code != ExitCode::from(2) {
+    if code != ExitCode::SUCCESS && code != ExitCode::from(crate::EXIT_WARNINGS) {
         bail!("`tcod {}` failed", shown.join(" "));
     }
     Ok(())

@@ -4,6 +4,8 @@ use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use tcod_fusion::pictures::epi_picture;
+use tcod_fusion::video::write_prediction_comparison;
 use tcod_metrics::align::{align_to_truth, Alignment};
 use tcod_metrics::epi::{write_png, EpiSlices};
 use tcod_metrics::evaluate::{evaluate, EvalOptions, FrameSource};
@@ -60,6 +62,10 @@ pub struct Args {
     /// use 30); far predictions are still scored.
     #[arg(long)]
     max_depth: Option<f32>,
+    /// The Sintel evaluation mask of the paper: ground truth no deeper than 30 m, and (as in
+    /// every evaluation) correspondences no longer than 250 px. The same as --max-depth 30.
+    #[arg(long, conflicts_with = "max_depth")]
+    sintel: bool,
     /// Output format, written to standard output.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
@@ -80,9 +86,62 @@ pub struct Args {
     /// Height in pixels of one frame in the EPI picture.
     #[arg(long, default_value_t = 4)]
     epi_rows_per_frame: usize,
+    /// Write an animated side-by-side comparison here (animated PNG: open it in a web
+    /// browser): RGB | input depth | the output of the EPI picture (--pred, else the first
+    /// --compare folder, after alignment) | ground truth over the whole sequence, one depth
+    /// colour scale, each frame captioned with its number and OPW. An MP4 is written beside it
+    /// (same name, .mp4) when `ffmpeg` is on PATH.
+    #[arg(long)]
+    video: Option<PathBuf>,
 }
 
+/// The most picture rows one frame may take in the EPI picture.
+const MAX_EPI_ROWS_PER_FRAME: usize = 64;
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(
+        (1..=MAX_EPI_ROWS_PER_FRAME).contains(&args.epi_rows_per_frame),
+        "--epi-rows-per-frame must be between 1 and {MAX_EPI_ROWS_PER_FRAME}, got {}",
+        args.epi_rows_per_frame
+    );
+    // Outputs are checked before the (long) scoring: never an input, and their folder exists.
+    for (name, output) in [
+        ("--json-out", &args.json_out),
+        ("--epi-out", &args.epi_out),
+        ("--video", &args.video),
+    ] {
+        if let Some(output) = output {
+            let mut inputs = vec![("--sequence", args.sequence.as_path())];
+            inputs.extend(args.pred.as_deref().map(|p| ("--pred", p)));
+            inputs.extend(args.compare.iter().map(|p| ("--compare", p.as_path())));
+            crate::commands::output::refuse_aliasing(output, name, &inputs)?;
+            let parent = output
+                .parent()
+                .filter(|p| !p.as_os_str().is_empty())
+                .unwrap_or(std::path::Path::new("."));
+            anyhow::ensure!(
+                parent.is_dir(),
+                "{name} {}: the folder {} does not exist",
+                output.display(),
+                parent.display()
+            );
+            anyhow::ensure!(
+                !output.is_dir(),
+                "{name} {} is a folder; give a file name",
+                output.display()
+            );
+        }
+    }
+    if let Some(row) = args.epi_row {
+        let sequence = tcod_data::Sequence::open(&args.sequence)
+            .with_context(|| format!("opening {}", args.sequence.display()))?;
+        anyhow::ensure!(
+            row < sequence.height(),
+            "--epi-row {row} is outside the {}-row frames of {}",
+            sequence.height(),
+            args.sequence.display()
+        );
+    }
     if let Some(limit) = args.max_depth {
         anyhow::ensure!(
             limit.is_finite() && limit > 0.0,
@@ -91,7 +150,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     let options = EvalOptions {
         alignment: args.align.into(),
-        limits: DepthLimits::new(args.max_depth),
+        limits: if args.sintel {
+            DepthLimits::sintel()
+        } else {
+            DepthLimits::new(args.max_depth)
+        },
         ..EvalOptions::default()
     };
     let first = args
@@ -123,6 +186,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             )
         })?;
         progress.finish_and_clear();
+        if !report.skipped_frames.is_empty() {
+            eprintln!(
+                "warning: {}: {} of {} frames have no valid predicted pixel where the ground truth \
+                 is valid and are left out of the spatial metrics: {}",
+                prediction.describe(),
+                report.skipped_frames.len(),
+                report.frames,
+                report.skipped_frames.join(", ")
+            );
+        }
         reports.push(NamedReport {
             name: prediction.describe(),
             report,
@@ -136,6 +209,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .unwrap_or(&predictions[0]);
         write_epi(&args, shown, row, out, &options)?;
         eprintln!("EPI picture of row {row} written to {}", out.display());
+    }
+    if let Some(out) = &args.video {
+        let shown = predictions
+            .get(1)
+            .filter(|_| args.pred.is_none())
+            .unwrap_or(&predictions[0]);
+        write_video(&args, shown, out, &options)?;
     }
     if let Some(path) = &args.json_out {
         let json = format_json(&reports).context("serialising the report")? + "\n";
@@ -182,9 +262,66 @@ fn write_epi(
             .push(&input, &output, &truth)
             .context("collecting the EPI slices")?;
     }
-    let picture = slices
-        .render(args.epi_rows_per_frame)
-        .context("rendering the EPI picture")?;
+    let (picture, _) = epi_picture(
+        &slices,
+        args.epi_rows_per_frame,
+        &output_label(prediction, options),
+    )
+    .context("rendering the EPI picture")?;
     write_png(out, &picture)?;
+    Ok(())
+}
+
+/// The caption of a prediction's panel in the pictures: its folder's name (`fused/depth` for
+/// what `tcod infer` writes), and whether it was aligned.
+fn output_label(prediction: &Prediction, options: &EvalOptions) -> String {
+    let name = match prediction {
+        Prediction::Input => "input (depth/)".to_string(),
+        Prediction::Folder(dir) => {
+            let last = |p: &std::path::Path| {
+                p.file_name().map_or_else(
+                    || p.display().to_string(),
+                    |n| n.to_string_lossy().into_owned(),
+                )
+            };
+            match dir.parent().filter(|_| dir.ends_with("depth")) {
+                Some(parent) => format!("{}/depth", last(parent)),
+                None => last(dir),
+            }
+        }
+    };
+    match options.alignment {
+        Alignment::None => format!("output: {name}"),
+        mode => format!("output: {name} ({} aligned)", mode.name()),
+    }
+}
+
+/// The animated comparison of `prediction` (see `--video`).
+fn write_video(
+    args: &Args,
+    prediction: &Prediction,
+    out: &std::path::Path,
+    options: &EvalOptions,
+) -> anyhow::Result<()> {
+    let source = SequenceFrames::open(&args.sequence, prediction.clone())
+        .with_context(|| format!("opening {}", args.sequence.display()))?;
+    let progress = progress_bar(source.frame_count() as u64, "video");
+    let files = write_prediction_comparison(
+        out,
+        &source,
+        options.alignment,
+        &options.limits,
+        &output_label(prediction, options),
+        &mut |done, _| progress.set_position(done as u64),
+    )
+    .with_context(|| format!("writing the comparison {}", out.display()))?;
+    progress.finish_and_clear();
+    eprintln!(
+        "animated comparison (open in a web browser) written to {}",
+        files.animation.display()
+    );
+    if let Some(mp4) = &files.mp4 {
+        eprintln!("  and as MP4: {}", mp4.display());
+    }
     Ok(())
 }

@@ -16,6 +16,8 @@ use tcod_nets::{
 use tcod_train::recipe::Network;
 use tcod_train::run::resolve_weights;
 
+use crate::commands::output::{refuse_aliasing, StagedOutput};
+
 #[derive(clap::Args)]
 pub struct Args {
     /// Θ checkpoint: a `tcod train` run folder (its final weights), a burn record or
@@ -49,9 +51,22 @@ pub struct Args {
     /// layer norm, Φ with tcod's instance norm. The output is meaningless depth.
     #[arg(long)]
     random_init: bool,
+    /// Replace an existing --out bundle (only once the new one is completely written).
+    #[arg(long)]
+    force: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    for (name, input) in [
+        ("--temporal", &args.temporal),
+        ("--spatial", &args.spatial),
+        ("--config", &args.config),
+    ] {
+        if let Some(input) = input {
+            refuse_aliasing(&args.out, "--out", &[(name, input)])?;
+        }
+    }
+    let staged = StagedOutput::begin(&args.out, "--out", args.force)?;
     let config = match &args.config {
         Some(path) => FusionConfig::load(path)?,
         None => FusionConfig::default(),
@@ -98,8 +113,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         NetEntry::new(SPATIAL_FILE, spatial.norm(), spatial_source, precision),
     );
     set_manifest_config(&mut manifest, &config);
-    ModelBundle::write(&args.out, &temporal, &spatial, &manifest)
+    ModelBundle::write(staged.dir(), &temporal, &spatial, &manifest)
         .with_context(|| format!("writing the bundle {}", args.out.display()))?;
+    staged.commit()?;
     println!(
         "wrote {} (Θ {} norm, Φ {} norm, {}{})",
         args.out.display(),

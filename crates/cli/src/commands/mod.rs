@@ -8,6 +8,7 @@ pub mod eval;
 pub mod export;
 pub mod infer;
 pub mod model;
+pub mod output;
 pub mod samples;
 pub mod synth;
 pub mod train;

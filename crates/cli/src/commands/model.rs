@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{bail, Context};
+
+use crate::commands::output::{refuse_aliasing, StagedOutput};
 use tcod_nets::complexity::complexity;
 use tcod_nets::weights::{read_tensor_file, write_tensor_file, HostTensor};
 use tcod_nets::{
@@ -82,6 +84,9 @@ pub struct ImportArgs {
     /// Precision of the written weights: f32 or f16.
     #[arg(long, default_value = "f32")]
     precision: PrecisionArg,
+    /// Replace an existing --out bundle (only once the new one is completely written).
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -90,7 +95,11 @@ enum PrecisionArg {
     F16,
 }
 
-/// Parses `HxW` (also `H×W`).
+/// The longest side a size argument may have: far beyond any frame, small enough that no pixel
+/// count or MAC count overflows.
+pub const MAX_SIDE: usize = 65_536;
+
+/// Parses `HxW` (also `H×W`), each side between 1 and [`MAX_SIDE`].
 pub fn parse_size(text: &str) -> Result<(usize, usize), String> {
     let (height, width) = text
         .split_once(['x', 'X', '×'])
@@ -99,8 +108,8 @@ pub fn parse_size(text: &str) -> Result<(usize, usize), String> {
         part.trim()
             .parse::<usize>()
             .ok()
-            .filter(|&v| v > 0)
-            .ok_or_else(|| format!("`{text}` is not HxW with positive integers"))
+            .filter(|&v| (1..=MAX_SIDE).contains(&v))
+            .ok_or_else(|| format!("`{text}` is not HxW with sides between 1 and {MAX_SIDE}"))
     };
     Ok((parse(height)?, parse(width)?))
 }
@@ -186,6 +195,11 @@ fn take_input(
 }
 
 fn forward(args: ForwardArgs) -> anyhow::Result<ExitCode> {
+    refuse_aliasing(
+        &args.output,
+        "--output",
+        &[("--input", &args.input), ("--weights", &args.weights)],
+    )?;
     let device = device_arg(&args.device)?;
     let inputs = read_tensor_file(&args.input)
         .with_context(|| format!("reading the inputs {}", args.input.display()))?;
@@ -241,10 +255,16 @@ fn import_release(args: ImportArgs) -> anyhow::Result<ExitCode> {
         PrecisionArg::F32 => Precision::F32,
         PrecisionArg::F16 => Precision::F16,
     };
+    refuse_aliasing(
+        &args.out,
+        "--out",
+        &[("--temporal", &args.temporal), ("--spatial", &args.spatial)],
+    )?;
+    let staged = StagedOutput::begin(&args.out, "--out", args.force)?;
     let manifest = ModelBundle::import_release(
         &args.temporal,
         &args.spatial,
-        &args.out,
+        staged.dir(),
         precision,
         &Device::flex(),
     )
@@ -254,6 +274,7 @@ fn import_release(args: ImportArgs) -> anyhow::Result<ExitCode> {
             args.out.display()
         )
     })?;
+    staged.commit()?;
     eprintln!(
         "wrote the bundle {} (temporal: {} norm, spatial: {} norm, α in the paper's convention)",
         args.out.display(),
@@ -273,5 +294,7 @@ mod tests {
         assert_eq!(parse_size("70×100"), Ok((70, 100)));
         assert!(parse_size("512").is_err());
         assert!(parse_size("0x5").is_err());
+        assert!(parse_size("4294967296x4294967296").is_err());
+        assert!(parse_size("65536x65536").is_ok());
     }
 }

@@ -1,6 +1,10 @@
 //! `tcod samples`: Θ training samples written as files a person can inspect.
 
-use anyhow::{bail, Context};
+use crate::commands::output::{refuse_aliasing, StagedOutput};
+
+/// The most samples one run writes (each is a folder of pictures).
+const MAX_SAMPLES: usize = 100_000;
+use anyhow::bail;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
@@ -54,15 +58,28 @@ pub struct Args {
     /// Crop size HEIGHTxWIDTH with --sequence (a recipe has its own `crop`).
     #[arg(long, value_parser = parse_size, conflicts_with = "config")]
     crop: Option<(usize, usize)>,
-    /// Output folder.
+    /// Output folder (an existing, non-empty one is refused unless --force).
     #[arg(long)]
     out: PathBuf,
+    /// Replace an existing --out folder (only once the new samples are completely written).
+    #[arg(long)]
+    force: bool,
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    if args.count == 0 {
-        bail!("--count must be at least 1");
+    if !(1..=MAX_SAMPLES).contains(&args.count) {
+        bail!("--count must be between 1 and {MAX_SAMPLES}");
     }
+    for (name, input) in args
+        .sequence
+        .iter()
+        .map(|p| ("--sequence", p))
+        .chain(args.config.iter().map(|p| ("--config", p)))
+    {
+        refuse_aliasing(&args.out, "--out", &[(name, input)])?;
+    }
+    let staged = StagedOutput::begin(&args.out, "--out", args.force)?;
+    let out_dir = staged.dir().to_path_buf();
     let (recipe, crop) = match &args.config {
         Some(path) => {
             let recipe = Recipe::load(path)?;
@@ -90,8 +107,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     // A seeded choice of frames, so a handful of samples spreads over the sequences.
     let mut order: Vec<usize> = (0..generator.len()).collect();
     order.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(settings.seed));
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("cannot create {}", args.out.display()))?;
     let progress = ProgressBar::new(args.count as u64).with_style(
         ProgressStyle::with_template("samples {bar:30} {pos}/{len} {elapsed}").expect("valid"),
     );
@@ -102,7 +117,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let epoch = (i / order.len()) as u64;
         let index = order[i % order.len()];
         let sample = generator.theta_sample(epoch, index)?;
-        let sheet = write_sample(&args.out.join(i.to_string()), &sample)?;
+        let sheet = write_sample(&out_dir.join(i.to_string()), &sample)?;
         valid += sample.valid.data().iter().filter(|&&v| v > 0).count();
         covered += sample
             .prior_depth
@@ -117,8 +132,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         progress.inc(1);
     }
     progress.finish_and_clear();
+    write_rgb8(
+        &out_dir.join("contact_sheet.png"),
+        &contact_sheet(&sheets, 1),
+    )?;
+    staged.commit()?;
     let sheet_path = args.out.join("contact_sheet.png");
-    write_rgb8(&sheet_path, &contact_sheet(&sheets, 1))?;
     println!(
         "wrote {} samples to {} (valid ground truth {:.1} % of pixels, prior coverage {:.1} %); \
          contact sheet: {}",

@@ -1,5 +1,6 @@
 //! `tcod synth`: writes synthetic native sequences with exact ground truth.
 
+use crate::commands::output::StagedOutput;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -56,8 +57,12 @@ folders are never overwritten.";
 #[command(after_long_help = LAYOUT)]
 pub struct Args {
     /// Folder to write into (created when missing); sequence i goes to <out>/<preset>_<iiii>/.
+    /// An existing, non-empty folder is refused unless --force.
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace an existing --out folder (only once the new sequences are completely written).
+    #[arg(long)]
+    pub force: bool,
     /// Defaults for --sequences, --frames and --size, and the seed space: `train` and `eval`
     /// never produce the same scene.
     #[arg(long, value_enum, default_value = "quickstart")]
@@ -154,8 +159,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     );
     progress.set_message("synth");
     let start = Instant::now();
-    let written = generate(&options, &args.out, &progress)
+    let staged = StagedOutput::begin(&args.out, "--out", args.force)?;
+    let written = generate(&options, staged.dir(), &progress)
         .with_context(|| format!("writing sequences to {}", args.out.display()))?;
+    let written: Vec<PathBuf> = written
+        .iter()
+        .map(|path| match path.strip_prefix(staged.dir()) {
+            Ok(relative) => args.out.join(relative),
+            Err(_) => path.clone(),
+        })
+        .collect();
+    staged.commit()?;
     progress.finish_and_clear();
     println!(
         "wrote {} sequence(s) of {} frames at {}x{} ({} estimate{}) to {} in {:.1} s",

@@ -7,9 +7,86 @@
 use crate::error::DataError;
 use std::path::{Path, PathBuf};
 
-/// The bytes of a file.
+/// The most bytes a frame or other data file may have (4 GiB): far beyond any real frame, but
+/// a bound, so a sparse or endless file cannot exhaust memory.
+pub const MAX_DATA_FILE_BYTES: u64 = 4 << 30;
+/// The most bytes a metadata file (JSON, TOML) may have.
+pub const MAX_TEXT_FILE_BYTES: u64 = 256 << 20;
+
+/// The bytes of a frame or data file, through [`read_bounded`].
 pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>, DataError> {
-    std::fs::read(path).map_err(|e| DataError::io(path, e))
+    read_bounded(path, MAX_DATA_FILE_BYTES).map_err(|e| DataError::io(path, e))
+}
+
+/// The whole file at `path`, refused before reading when it is not a regular file (a FIFO
+/// would block forever, `/dev/zero` never ends, a directory is no file) or holds more than
+/// `limit` bytes. The read itself is capped too, in case the file grows meanwhile. Errors are
+/// plain I/O errors (kind `InvalidInput` for the refusals) so every crate wraps them with the
+/// path in its own error type.
+pub fn read_bounded(path: &Path, limit: u64) -> std::io::Result<Vec<u8>> {
+    use std::io::{Error, ErrorKind, Read};
+    let length = regular_file_length(path)?;
+    let too_large = |size: u64| {
+        Error::new(
+            ErrorKind::InvalidInput,
+            format!("holds {size} bytes, more than the {limit} bytes accepted for this file"),
+        )
+    };
+    if length > limit {
+        return Err(too_large(length));
+    }
+    let file = std::fs::File::open(path)?;
+    let mut bytes = Vec::with_capacity(length as usize);
+    file.take(limit.saturating_add(1)).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > limit {
+        return Err(too_large(bytes.len() as u64));
+    }
+    Ok(bytes)
+}
+
+/// The length of `path`, or an error when it is not a regular file (checked without opening
+/// it: opening a FIFO blocks).
+pub fn regular_file_length(path: &Path) -> std::io::Result<u64> {
+    use std::io::{Error, ErrorKind};
+    let metadata = std::fs::metadata(path)?;
+    let kind = metadata.file_type();
+    if !kind.is_file() {
+        let what = if kind.is_dir() {
+            "a directory"
+        } else if is_fifo(&kind) {
+            "a FIFO (named pipe)"
+        } else {
+            "a device or other special file"
+        };
+        return Err(Error::new(
+            ErrorKind::InvalidInput,
+            format!("is {what}, not a regular file"),
+        ));
+    }
+    Ok(metadata.len())
+}
+
+/// [`read_bounded`] for UTF-8 text (JSON, TOML).
+pub fn read_text_bounded(path: &Path, limit: u64) -> std::io::Result<String> {
+    String::from_utf8(read_bounded(path, limit)?).map_err(|e| {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!(
+                "is not UTF-8 text (invalid byte at offset {})",
+                e.utf8_error().valid_up_to()
+            ),
+        )
+    })
+}
+
+#[cfg(unix)]
+fn is_fifo(kind: &std::fs::FileType) -> bool {
+    std::os::unix::fs::FileTypeExt::is_fifo(kind)
+}
+
+#[cfg(not(unix))]
+fn is_fifo(_: &std::fs::FileType) -> bool {
+    false
 }
 
 /// Writes `bytes` to `path`, replacing what was there.

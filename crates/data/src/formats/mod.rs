@@ -16,7 +16,10 @@ mod raster;
 pub mod rgb;
 pub mod sintel;
 
-pub use io::Endian;
+pub use io::{
+    read_bounded, read_text_bounded, regular_file_length, Endian, MAX_DATA_FILE_BYTES,
+    MAX_TEXT_FILE_BYTES,
+};
 
 use crate::error::DataError;
 use std::path::Path;

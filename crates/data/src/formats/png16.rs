@@ -23,10 +23,13 @@ pub fn read_png16(path: impl AsRef<Path>) -> Result<Image<u16>, DataError> {
     let path = path.as_ref();
     let decoded = raster::decode(path)?;
     let DynamicImage::ImageLuma16(buffer) = decoded else {
+        // Say what the file really is: the decoder reads JPEGs whatever the name says.
+        let is_jpeg = super::io::read_bytes(path).is_ok_and(|b| b.starts_with(&[0xff, 0xd8]));
+        let kind = if is_jpeg { "JPEG" } else { "PNG" };
         return Err(DataError::unsupported(
             path,
             format!(
-                "{:?} PNG; millimetre depth must be 16-bit grayscale",
+                "a {:?} {kind} image; millimetre depth must be a 16-bit grayscale PNG",
                 decoded.color()
             ),
         ));

@@ -93,6 +93,7 @@ pub(crate) fn save(
 
 /// Width and height from the header of a PNG or JPEG, without decoding the pixels.
 pub(crate) fn dimensions(path: &Path) -> Result<(usize, usize), DataError> {
+    super::io::regular_file_length(path).map_err(|e| DataError::io(path, e))?;
     let reader = image::ImageReader::open(path)
         .map_err(|e| DataError::io(path, e))?
         .with_guessed_format()
