@@ -384,7 +384,9 @@ impl Sequence {
     }
 
     fn verify_frame(&self, i: usize) -> Result<(), DataError> {
-        let mut headers = vec![self.rgb_path(i)];
+        // Colour is decoded in full: a cut PNG has an intact header.
+        self.read_rgb8(i)?;
+        let mut headers = Vec::new();
         headers.extend(self.dynamic_path(i));
         for path in headers {
             let size = image_dimensions(&path)?;
