@@ -315,7 +315,8 @@ fn the_same_seed_gives_the_same_scene_description() {
     );
 }
 
-/// The f32 tensors of a safetensors file, by name.
+/// The trained f32 tensors of a safetensors file, by name: batch norm's running statistics,
+/// which every training forward pass moves whatever the learning rate, are left out.
 fn safetensors(path: &Path) -> Vec<(String, Vec<f32>)> {
     let bytes = std::fs::read(path).unwrap();
     let header_len = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
@@ -325,7 +326,9 @@ fn safetensors(path: &Path) -> Vec<(String, Vec<f32>)> {
         .as_object()
         .unwrap()
         .iter()
-        .filter(|(name, info)| *name != "__metadata__" && info["dtype"] == "F32")
+        .filter(|(name, info)| {
+            *name != "__metadata__" && !name.contains("running_") && info["dtype"] == "F32"
+        })
         .map(|(name, info)| {
             let range = &info["data_offsets"];
             let (start, end) = (
