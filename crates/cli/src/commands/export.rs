@@ -66,11 +66,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             refuse_aliasing(&args.out, "--out", &[(name, input)])?;
         }
     }
-    let staged = StagedOutput::begin(&args.out, "--out", args.force)?;
     let config = match &args.config {
         Some(path) => FusionConfig::load(path)?,
         None => FusionConfig::default(),
     };
+    let staged = StagedOutput::begin(&args.out, "--out", args.force)?;
     // Weights are only passed through; the CPU device is enough.
     let device = Device::flex();
     let (temporal, spatial, source) = match (&args.temporal, &args.spatial) {
