@@ -143,3 +143,34 @@ fn missing_folders_and_missing_estimates_are_errors_naming_them() {
         "clap refuses two sources of d_t"
     );
 }
+
+/// `tcod eval --sintel` is the paper's Sintel mask: the report of `--max-depth 30`.
+#[test]
+fn eval_sintel_is_max_depth_30() {
+    let Some(room) = shared_dir()
+        .map(|d| d.join("reference/metrics/room"))
+        .filter(|d| d.is_dir())
+    else {
+        eprintln!("skipped: ../shared/reference/metrics/room is not in this checkout");
+        return;
+    };
+    let room = room.to_str().unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec!["eval", "--sequence", room, "--format", "json"];
+        args.extend_from_slice(extra);
+        tcod(&args)
+    };
+    let sintel = run(&["--sintel"]);
+    let limited = run(&["--max-depth", "30"]);
+    assert_eq!(
+        sintel.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&sintel.stderr)
+    );
+    let a: Value = serde_json::from_slice(&sintel.stdout).unwrap();
+    let b: Value = serde_json::from_slice(&limited.stdout).unwrap();
+    assert_eq!(a, b);
+    let both = run(&["--sintel", "--max-depth", "5"]);
+    assert_eq!(both.status.code(), Some(2), "clap refuses both");
+}

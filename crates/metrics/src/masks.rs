@@ -18,6 +18,8 @@ pub const OCCLUSION_KAPPA: f64 = 50.0;
 pub const OCCLUSION_THRESHOLD: f64 = 1e-2;
 /// Correspondences longer than this (pixels) are discarded.
 pub const MAX_FLOW_MAGNITUDE: f64 = 250.0;
+/// The deepest ground truth of the Sintel evaluation region (paper §4.4), metres.
+pub const SINTEL_MAX_DEPTH: f32 = 30.0;
 
 /// Which depths count: predictions must be finite and positive; ground truth must be too and,
 /// optionally, no farther than a limit.
@@ -29,6 +31,12 @@ pub struct DepthLimits {
 impl DepthLimits {
     pub fn new(max_depth: Option<f32>) -> Self {
         Self { max_depth }
+    }
+
+    /// The Sintel evaluation region: ground truth no deeper than [`SINTEL_MAX_DEPTH`] (the
+    /// 250 px flow limit applies to every evaluation).
+    pub fn sintel() -> Self {
+        Self::new(Some(SINTEL_MAX_DEPTH))
     }
 
     /// True for a usable predicted depth: finite and positive.
@@ -157,5 +165,8 @@ mod tests {
         assert!(limits.accepts_prediction(30.5));
         assert!(!limits.accepts_prediction(f32::NAN));
         assert!(DepthLimits::default().accepts_truth(1e6));
+        let sintel = DepthLimits::sintel();
+        assert!(sintel.accepts_truth(29.9) && !sintel.accepts_truth(30.1));
+        assert!(sintel.accepts_prediction(100.0));
     }
 }
