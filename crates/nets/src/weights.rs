@@ -825,11 +825,16 @@ fn absent_tensor_error(
             dtype: "a non-float type (integer or bool)".to_string(),
         };
     }
+    // A wrapper is a prefix every tensor of the file shares.
     let suffix = format!(".{name}");
-    let wrapped = floats
-        .keys()
-        .chain(others.keys())
-        .find_map(|key| key.strip_suffix(&suffix));
+    let mut keys = floats.keys().chain(others.keys());
+    let wrapped = keys
+        .clone()
+        .find_map(|key| key.strip_suffix(&suffix))
+        .filter(|wrapper| {
+            let prefix = format!("{wrapper}.");
+            keys.all(|key| key.starts_with(&prefix))
+        });
     if let Some(wrapper) = wrapped {
         return NetError::format(
             path,
