@@ -100,15 +100,18 @@ impl Default for FlyingThingsOptions {
     }
 }
 
+/// The left and right camera matrices of one frame.
+pub type StereoMatrices = (Matrix4<f64>, Matrix4<f64>);
+
+/// A `Frame N` block being read: its number and the matrices seen so far.
+type OpenBlock = (u32, Option<Matrix4<f64>>, Option<Matrix4<f64>>);
+
 /// The blocks of a `camera_data.txt`: frame number → (left, right) matrices.
-pub fn parse_camera_data(
-    path: &Path,
-) -> Result<BTreeMap<u32, (Matrix4<f64>, Matrix4<f64>)>, DataError> {
+pub fn parse_camera_data(path: &Path) -> Result<BTreeMap<u32, StereoMatrices>, DataError> {
     let text = super::text::read_text(path)?;
     let mut frames = BTreeMap::new();
-    let mut current: Option<(u32, Option<Matrix4<f64>>, Option<Matrix4<f64>>)> = None;
-    let mut finish = |block: Option<(u32, Option<Matrix4<f64>>, Option<Matrix4<f64>>)>,
-                      line: usize| match block {
+    let mut current: Option<OpenBlock> = None;
+    let mut finish = |block: Option<OpenBlock>, line: usize| match block {
         None => Ok(()),
         Some((n, Some(l), Some(r))) => {
             frames.insert(n, (l, r));
