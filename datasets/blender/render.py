@@ -73,6 +73,11 @@ def parse_args(argv):
         prog="blender -b -P datasets/blender/render.py --",
         description="Renders Blender fine-tuning sequences for tcod as native sequences "
         "(left and right camera each a sequence with rgb/, gt/, dynamic/, flow/).",
+        epilog="Writes OUT/seq_NNNN/scene.json (the scene description, the same for the same "
+        "seed) and OUT/seq_NNNN/left/ and right/ (native sequences without depth/: sequence.json, "
+        "rgb/*.png, gt/*.npy z-depth in metres, dynamic/*.png figure mask, flow/*.flo forward "
+        "flow), and OUT/probe.json (what the depth and vector passes were measured to hold). "
+        "Complete sequences are skipped on a rerun. Check one with `tcod check OUT/seq_0000/left`.",
     )
     parser.add_argument("--out", required=True, help="output folder (created)")
     parser.add_argument("--sequences", type=int, required=True, help="how many sequences")
@@ -112,6 +117,7 @@ def parse_args(argv):
     if args.first < 0:
         parser.error(f"--first {args.first}: must be >= 0")
     args.width, args.height = width, height
+    args.out = os.path.abspath(args.out)  # Blender reads relative output paths its own way
     return args
 
 
