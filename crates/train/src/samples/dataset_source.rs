@@ -299,7 +299,20 @@ impl SequenceSource for DatasetSource {
     }
 }
 
-/// Opens every sequence `config` names, printing what each reader found.
+/// How many sequences of one source print their reader's summary.
+const SUMMARIES_SHOWN: usize = 3;
+
+fn warn_skipped(dataset: &str, skipped: &[String]) {
+    if !skipped.is_empty() {
+        eprintln!(
+            "warning: {} {dataset} scene(s) left out:\n  {}",
+            skipped.len(),
+            skipped.join("\n  ")
+        );
+    }
+}
+
+/// Opens every sequence `config` names, printing what the first readers found.
 pub fn open_dataset_sources(
     config: &SourceConfig,
     cache: &Arc<FrameCache>,
@@ -320,9 +333,16 @@ pub fn open_dataset_sources(
             .map_err(SampleError::Config)
     };
     let mut sources: Vec<Arc<dyn SequenceSource>> = Vec::new();
+    // The first sequences' summaries in full; a whole FlyingThings3D split has thousands.
+    let mut shown = 0;
     let mut add =
         |reader: Box<dyn DatasetSequence>, relative: PathBuf| -> Result<(), SampleError> {
-            eprint!("{}", reader.summary());
+            if shown < SUMMARIES_SHOWN {
+                eprint!("{}", reader.summary());
+            } else if shown == SUMMARIES_SHOWN {
+                eprintln!("(further sequences of this source opened without their summaries)");
+            }
+            shown += 1;
             let name = reader.summary().description.clone();
             let estimated = config.estimated_depth(&name, &relative)?;
             sources.push(Arc::new(DatasetSource::new(
@@ -356,14 +376,25 @@ pub fn open_dataset_sources(
                 Some(scene) => vec![scene.clone()],
                 None => sintel::list_scenes(root, pass)?,
             };
+            let all_scenes = config.scene.is_none();
+            let mut skipped = Vec::new();
             for scene in scenes {
-                add(
-                    Box::new(Sintel::open(root, &scene, pass, camera()?)?),
-                    PathBuf::from(&scene),
-                )?;
+                match Sintel::open(root, &scene, pass, camera()?) {
+                    Ok(reader) => add(Box::new(reader), PathBuf::from(&scene))?,
+                    // Of a whole training set, an unreadable scene is named and left out.
+                    Err(error) if all_scenes => skipped.push(format!("{scene}: {error}")),
+                    Err(error) => return Err(error.into()),
+                }
             }
+            warn_skipped("Sintel", &skipped);
         }
         SourceKind::Flyingthings3d => open_flyingthings(config, pass(Pass::Clean)?, &mut add)?,
+    }
+    if sources.is_empty() {
+        return Err(SampleError::Source {
+            source_name: config.root.display().to_string(),
+            reason: "no sequence of this source could be read".into(),
+        });
     }
     Ok(sources)
 }
@@ -413,13 +444,7 @@ fn open_flyingthings(
             }
         }
     }
-    if !skipped.is_empty() {
-        eprintln!(
-            "warning: {} FlyingThings3D scene(s) left out:\n  {}",
-            skipped.len(),
-            skipped.join("\n  ")
-        );
-    }
+    warn_skipped("FlyingThings3D", &skipped);
     if opened == 0 {
         return Err(SampleError::Source {
             source_name: config.root.display().to_string(),
