@@ -26,7 +26,12 @@ pub struct RunLog {
     devices: usize,
     /// Steps per logged line.
     log_every: usize,
+    /// Called after each validation line is written (the run redraws its curves).
+    on_validation: Option<ValidationHook>,
 }
+
+/// What [`RunLog::with_validation_hook`] calls.
+pub type ValidationHook = Box<dyn Fn(&Path) + Send + Sync>;
 
 impl std::fmt::Debug for RunLog {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -111,6 +116,7 @@ impl RunLog {
             batch_size,
             devices: 1,
             log_every: 1,
+            on_validation: None,
         })
     }
 
@@ -118,6 +124,22 @@ impl RunLog {
     pub fn with_log_every(mut self, steps: usize) -> Self {
         self.log_every = steps.max(1);
         self
+    }
+
+    /// Calls `hook` with the log's path after each validation line is written (the line is
+    /// flushed by then).
+    pub fn with_validation_hook(mut self, hook: impl Fn(&Path) + Send + Sync + 'static) -> Self {
+        self.on_validation = Some(Box::new(hook));
+        self
+    }
+
+    /// Writes the pending validation line, if any, and tells the hook.
+    fn flush_validation(&self, state: &mut LogState) {
+        let validated = state.validation.weight > 0.0;
+        flush_validation(state);
+        if let (true, Some(hook)) = (validated, &self.on_validation) {
+            hook(&self.path);
+        }
     }
 
     /// A data-parallel run on `devices` devices: one line per optimiser step, the means of the
@@ -142,7 +164,7 @@ impl RunLog {
             // Keep the file in step order: the steps before the validation come first.
             self.write_pending(&mut state);
         }
-        flush_validation(&mut state);
+        self.flush_validation(&mut state);
         state.parts.push((
             loss,
             terms.iter().map(|(n, v)| (n.to_string(), *v)).collect(),
@@ -211,7 +233,7 @@ impl RunLog {
     pub fn finish(&self) {
         let mut state = self.lock();
         self.write_pending(&mut state);
-        flush_validation(&mut state);
+        self.flush_validation(&mut state);
         if let Some(file) = state.file.as_mut() {
             let _ = file.flush();
         }
