@@ -222,12 +222,7 @@ pub struct Mp4Writer {
 
 impl Mp4Writer {
     /// Starts `ffmpeg` (from PATH) for frames of `width × height` at `fps`.
-    pub fn spawn(
-        path: &Path,
-        width: usize,
-        height: usize,
-        fps: f32,
-    ) -> Result<Self, PictureError> {
+    pub fn spawn(path: &Path, width: usize, height: usize, fps: f32) -> Result<Self, PictureError> {
         let ffmpeg = find_ffmpeg().ok_or_else(|| PictureError::Ffmpeg {
             path: path.to_path_buf(),
             status: "not found".into(),
@@ -235,7 +230,15 @@ impl Mp4Writer {
         })?;
         let partial = partial_path(path);
         let mut child = Command::new(ffmpeg)
-            .args(["-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24"])
+            .args([
+                "-y",
+                "-loglevel",
+                "error",
+                "-f",
+                "rawvideo",
+                "-pix_fmt",
+                "rgb24",
+            ])
             .arg("-s")
             .arg(format!("{width}x{height}"))
             .arg("-r")

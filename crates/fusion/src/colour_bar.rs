@@ -42,7 +42,11 @@ pub enum ColourMap {
 impl ColourMap {
     /// The colour at `t` in [0, 1] (clamped).
     pub fn colour(self, t: f32) -> [u8; 3] {
-        let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+        let t = if t.is_finite() {
+            t.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         match self {
             ColourMap::Jet => jet(t),
             ColourMap::Viridis => {
@@ -144,9 +148,10 @@ pub fn colour_bar_width(scale: &ColourScale) -> usize {
         .map(|&v| text_width(&scale.tick_label(v), BAR_TEXT_SIZE))
         .max()
         .unwrap_or(0);
-    let no_data = scale.no_data.as_deref().map_or(0, |t| {
-        STRIP_WIDTH + 4 + text_width(t, BAR_TEXT_SIZE)
-    });
+    let no_data = scale
+        .no_data
+        .as_deref()
+        .map_or(0, |t| STRIP_WIDTH + 4 + text_width(t, BAR_TEXT_SIZE));
     let title = text_width(&scale.title, BAR_TEXT_SIZE);
     (STRIP_WIDTH + TICK_LABEL_OFFSET + ticks)
         .max(title)
@@ -158,12 +163,7 @@ pub fn colour_bar_width(scale: &ColourScale) -> usize {
 pub fn strip_placement(scale: &ColourScale, height: usize, header: usize) -> StripPlacement {
     let text = line_height(BAR_TEXT_SIZE);
     let top = header.max(text + 2) + text / 2;
-    let footer = if scale.no_data.is_some() {
-        text + 8
-    } else {
-        0
-    } + text / 2
-        + 2;
+    let footer = if scale.no_data.is_some() { text + 8 } else { 0 } + text / 2 + 2;
     StripPlacement {
         left: MARGIN,
         top,

@@ -123,8 +123,13 @@ pub fn stack(top: &Image<u8>, bottom: &Image<u8>) -> Image<u8> {
     // Row-major storage: stacking two images of one width concatenates their samples.
     let mut data = top.data().to_vec();
     data.extend_from_slice(bottom.data());
-    Image::from_vec(top.width(), top.height() + bottom.height(), top.channels(), data)
-        .expect("stacked images share width and channels")
+    Image::from_vec(
+        top.width(),
+        top.height() + bottom.height(),
+        top.channels(),
+        data,
+    )
+    .expect("stacked images share width and channels")
 }
 
 /// Copies `source` into `target` with its top-left corner at `(x, y)`; it must fit.
@@ -139,7 +144,6 @@ pub fn blit(target: &mut Image<u8>, source: &Image<u8>, x: usize, y: usize) {
         target.data_mut()[start..start + source.row(row).len()].copy_from_slice(source.row(row));
     }
 }
-
 
 #[cfg(test)]
 mod tests {
@@ -180,7 +184,10 @@ mod tests {
         assert!(lit[0] >= TEXT_MARGIN && lit[0] < TEXT_MARGIN + 3, "{lit:?}");
         assert!(*lit.last().unwrap() <= TEXT_MARGIN + width);
         // Grey text on the grey bar: every pixel of the bar is grey.
-        assert!(bar.data().chunks_exact(3).all(|p| p[0] == p[1] && p[1] == p[2]));
+        assert!(bar
+            .data()
+            .chunks_exact(3)
+            .all(|p| p[0] == p[1] && p[1] == p[2]));
     }
 
     #[test]

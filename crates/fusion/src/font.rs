@@ -136,7 +136,11 @@ mod tests {
         assert_eq!(text_width("", 14.0), 0);
         // Hack is monospaced: every character advances alike.
         assert_eq!(text_width("iiii", 14.0), text_width("WWWW", 14.0));
-        assert!((14..=18).contains(&line_height(14.0)), "{}", line_height(14.0));
+        assert!(
+            (14..=18).contains(&line_height(14.0)),
+            "{}",
+            line_height(14.0)
+        );
         assert_eq!(fitting_size("abc", 1, &[20.0, 10.0]), 10.0);
         assert_eq!(fitting_size("abc", 1000, &[20.0, 10.0]), 20.0);
     }

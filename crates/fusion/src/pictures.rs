@@ -150,9 +150,9 @@ impl PanelScale {
         let channels = image.channels();
         match self {
             PanelScale::Enlarge(1) | PanelScale::Shrink(1) => image.clone(),
-            PanelScale::Enlarge(k) => {
-                Image::from_fn(width, height, channels, |x, y, c| image.get(x / k, y / k, c))
-            }
+            PanelScale::Enlarge(k) => Image::from_fn(width, height, channels, |x, y, c| {
+                image.get(x / k, y / k, c)
+            }),
             PanelScale::Shrink(k) => Image::from_fn(width, height, channels, |x, y, c| {
                 let (x0, y0) = (x * k, y * k);
                 let (x1, y1) = ((x0 + k).min(image.width()), (y0 + k).min(image.height()));
@@ -206,8 +206,15 @@ pub enum Direction {
 /// Labelled panels (caption above each) in a row or column, [`GAP`] apart on a dark grey
 /// sheet, with the colour bars of `bars` to their right, as tall as the whole arrangement
 /// and lined up with the first panel's image. Panels may differ in size.
-pub fn arrange(panels: &[Panel], direction: Direction, bars: &[ColourScale]) -> (Image<u8>, Layout) {
-    let cells: Vec<Image<u8>> = panels.iter().map(|p| labelled(&p.image, &p.label)).collect();
+pub fn arrange(
+    panels: &[Panel],
+    direction: Direction,
+    bars: &[ColourScale],
+) -> (Image<u8>, Layout) {
+    let cells: Vec<Image<u8>> = panels
+        .iter()
+        .map(|p| labelled(&p.image, &p.label))
+        .collect();
     let (mut x, mut y) = (GAP, GAP);
     let mut origins = Vec::with_capacity(cells.len());
     let (mut right, mut bottom) = (GAP, GAP);
@@ -356,7 +363,14 @@ pub fn weights_picture(
     title: &str,
 ) -> (Image<u8>, Layout) {
     let shared = beta_max == 1.0;
-    let unit = ColourScale::weight(if shared { "weight (0–1)" } else { "α, γ (0–1)" }, 1.0);
+    let unit = ColourScale::weight(
+        if shared {
+            "weight (0–1)"
+        } else {
+            "α, γ (0–1)"
+        },
+        1.0,
+    );
     let beta_scale = if shared {
         unit.clone()
     } else {
@@ -364,11 +378,24 @@ pub fn weights_picture(
     };
     let scale = PanelScale::for_row(alpha.width(), 3);
     let panels = [
-        Panel::new("α: weight of d_t in d_f", scale.apply(&unit.colourise(alpha))),
-        Panel::new("β: weight of d_f in d_o", scale.apply(&beta_scale.colourise(beta))),
-        Panel::new("γ: weight of d_t in d_o", scale.apply(&unit.colourise(gamma))),
+        Panel::new(
+            "α: weight of d_t in d_f",
+            scale.apply(&unit.colourise(alpha)),
+        ),
+        Panel::new(
+            "β: weight of d_f in d_o",
+            scale.apply(&beta_scale.colourise(beta)),
+        ),
+        Panel::new(
+            "γ: weight of d_t in d_o",
+            scale.apply(&unit.colourise(gamma)),
+        ),
     ];
-    let bars = if shared { vec![unit] } else { vec![unit, beta_scale] };
+    let bars = if shared {
+        vec![unit]
+    } else {
+        vec![unit, beta_scale]
+    };
     let (sheet, layout) = arrange(&panels, Direction::Row, &bars);
     let titled = with_titles(&sheet, &[title]);
     let rows = titled.height() - sheet.height();
@@ -412,7 +439,8 @@ pub fn write_frame_pictures(
     );
     let (depths, _) = depth_picture(&maps, range, &title);
     let write = |path: std::path::PathBuf, picture: &Image<u8>| {
-        tcod_data::formats::rgb::write_rgb8(&path, picture).map_err(crate::picture_error::PictureError::from)
+        tcod_data::formats::rgb::write_rgb8(&path, picture)
+            .map_err(crate::picture_error::PictureError::from)
     };
     write(dir.join(format!("{name}.png")), &depths)?;
     let title = format!(
@@ -425,9 +453,12 @@ pub fn write_frame_pictures(
 /// Columns stretched `k`-fold (EPI bands keep their time axis, `rows_per_frame` per frame).
 fn stretch_columns(image: &Image<u8>, k: usize) -> Image<u8> {
     let k = k.max(1);
-    Image::from_fn(image.width() * k, image.height(), image.channels(), |x, y, c| {
-        image.get(x / k, y, c)
-    })
+    Image::from_fn(
+        image.width() * k,
+        image.height(),
+        image.channels(),
+        |x, y, c| image.get(x / k, y, c),
+    )
 }
 
 /// The EPI picture: the bands of input, `output_label` and ground truth top to bottom, each
@@ -450,15 +481,17 @@ pub fn epi_picture(
         Panel::new(TRUTH_LABEL, stretch_columns(&truth, stretch)),
     ];
     let (sheet, layout) = arrange(&panels, Direction::Column, &[ColourScale::depth(low, high)]);
-    let first = format!(
-        "EPI of image row {}: x across, time down ({} frames, {} px each)",
-        slices.row(),
+    let first = format!("EPI of image row {}", slices.row());
+    let second = format!(
+        "x across, time down: {} frames, {} px each",
         slices.frames(),
         rows_per_frame.max(1)
     );
     let lines = [
         first.as_str(),
-        "steady depth: smooth streaks; flicker: horizontal stripes",
+        second.as_str(),
+        "smooth streaks = steady depth",
+        "horizontal stripes = flicker",
     ];
     let titled = with_titles(&sheet, &lines);
     let rows = titled.height() - sheet.height();
@@ -495,7 +528,10 @@ pub fn comparison_frame(
         Panel::new(output_label, scale.apply(&colourise_depth(output, range))),
     ];
     if let Some(truth) = truth {
-        panels.push(Panel::new(TRUTH_LABEL, scale.apply(&colourise_depth(truth, range))));
+        panels.push(Panel::new(
+            TRUTH_LABEL,
+            scale.apply(&colourise_depth(truth, range)),
+        ));
     }
     let (sheet, layout) = arrange(&panels, Direction::Row, &[range.scale()]);
     let counter = format!("frame {} of {count}", index + 1);
@@ -506,7 +542,11 @@ pub fn comparison_frame(
         format!(
             "OPW (lower = steadier): input {}, {} {}",
             opw(consistency.input),
-            output_label.split(' ').next().unwrap_or("output"),
+            output_label
+                .split([' ', ':'])
+                .next()
+                .filter(|word| !word.is_empty())
+                .unwrap_or("output"),
             opw(consistency.output)
         )
     };

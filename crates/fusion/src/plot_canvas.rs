@@ -38,7 +38,9 @@ impl<'a> PlotCanvas<'a> {
             return;
         }
         let pixel = self.image.pixel_mut(x as usize, y as usize);
-        for (channel, &target) in pixel.iter_mut().zip(&[colour.rgb.0, colour.rgb.1, colour.rgb.2])
+        for (channel, &target) in pixel
+            .iter_mut()
+            .zip(&[colour.rgb.0, colour.rgb.1, colour.rgb.2])
         {
             *channel = (*channel as f32 * (1.0 - a) + target as f32 * a).round() as u8;
         }

@@ -12,8 +12,8 @@ use tcod_data::Sequence;
 use tcod_geometry::{DepthMap, Image};
 use tcod_metrics::align::{align_to_truth, Alignment};
 use tcod_metrics::masks::DepthLimits;
-use tcod_metrics::source::SequenceFrames;
 use tcod_metrics::optical_flow::{estimate_flow, to_grey, TvL1Params};
+use tcod_metrics::source::SequenceFrames;
 use tcod_metrics::temporal::warp_consistency;
 
 use crate::animation::{AnimatedPng, Mp4Writer};
@@ -111,8 +111,13 @@ impl ComparisonVideo {
             FrameConsistency::default(),
         );
         let (frame_width, frame_height) = frame.size();
-        let animation =
-            AnimatedPng::create(path, frame_width, frame_height, settings.frames, settings.fps)?;
+        let animation = AnimatedPng::create(
+            path,
+            frame_width,
+            frame_height,
+            settings.frames,
+            settings.fps,
+        )?;
         let mp4 = mp4
             .map(|p| Mp4Writer::spawn(p, frame_width, frame_height, settings.fps))
             .transpose()?;
@@ -186,9 +191,13 @@ impl ComparisonVideo {
             what,
         };
         let size = self.settings.frame_size;
-        for (name, map) in [("colour", rgb), ("input depth", input), ("output depth", output)]
-            .into_iter()
-            .chain(truth.map(|t| ("ground truth", t)))
+        for (name, map) in [
+            ("colour", rgb),
+            ("input depth", input),
+            ("output depth", output),
+        ]
+        .into_iter()
+        .chain(truth.map(|t| ("ground truth", t)))
         {
             if map.size() != size {
                 return Err(frame_error(format!(
@@ -198,7 +207,9 @@ impl ComparisonVideo {
             }
         }
         if self.settings.truth && truth.is_none() {
-            return Err(frame_error("no ground truth for the ground-truth panel".into()));
+            return Err(frame_error(
+                "no ground truth for the ground-truth panel".into(),
+            ));
         }
         let consistency = match &self.previous {
             None => FrameConsistency::default(),
@@ -207,9 +218,12 @@ impl ComparisonVideo {
                 let flow = match flow_from_previous {
                     Some(flow) => flow,
                     None => {
-                        estimated =
-                            estimate_flow(&to_grey(&previous.colour), &to_grey(rgb), &TvL1Params::default())
-                                .map_err(|e| frame_error(format!("optical flow: {e}")))?;
+                        estimated = estimate_flow(
+                            &to_grey(&previous.colour),
+                            &to_grey(rgb),
+                            &TvL1Params::default(),
+                        )
+                        .map_err(|e| frame_error(format!("optical flow: {e}")))?;
                         &estimated
                     }
                 };
@@ -238,7 +252,11 @@ impl ComparisonVideo {
                 }
             }
         };
-        for (sum, value) in self.sums.iter_mut().zip([consistency.input, consistency.output]) {
+        for (sum, value) in self
+            .sums
+            .iter_mut()
+            .zip([consistency.input, consistency.output])
+        {
             if let Some(value) = value {
                 sum.0 += value;
                 sum.1 += 1;
@@ -303,11 +321,13 @@ pub fn write_prediction_comparison(
         let rgb = sequence.read_rgb(index)?;
         let input = source.read_input_depth(index)?;
         let truth = source.read_truth(index)?;
-        let (output, _) = align_to_truth(&source.read_prediction(index)?, &truth, alignment, limits)
-            .map_err(|e| PictureError::Frame {
-                frame: index,
-                what: format!("aligning the prediction: {e}"),
-            })?;
+        let (output, _) =
+            align_to_truth(&source.read_prediction(index)?, &truth, alignment, limits).map_err(
+                |e| PictureError::Frame {
+                    frame: index,
+                    what: format!("aligning the prediction: {e}"),
+                },
+            )?;
         video.push_sequence_frame(sequence, index, &rgb, &input, &output)?;
         progress(index + 1, frames);
     }

@@ -88,7 +88,11 @@ fn a_depth_picture_names_its_panels_and_shares_one_colour_bar() {
     assert_eq!(layout.panels.len(), 5);
     for (i, &(x, y)) in layout.panels.iter().enumerate() {
         assert_eq!(x, GAP + i * (pw + GAP), "panel {i} left to right");
-        assert_eq!(y, TITLE_HEIGHT + GAP + CAPTION_HEIGHT, "below title and caption");
+        assert_eq!(
+            y,
+            TITLE_HEIGHT + GAP + CAPTION_HEIGHT,
+            "below title and caption"
+        );
     }
     let bar_width = colour_bar_width(&RANGE.scale());
     assert_eq!(
@@ -102,7 +106,11 @@ fn a_depth_picture_names_its_panels_and_shares_one_colour_bar() {
     // Each depth panel is its map in the shared scale, enlarged.
     for (i, map) in [(1, &input), (2, &output), (3, &output), (4, &truth)] {
         let expected = scale.apply(&colourise_depth(map, RANGE));
-        assert_eq!(region(&picture, layout.panels[i], (pw, ph)), expected, "panel {i}");
+        assert_eq!(
+            region(&picture, layout.panels[i], (pw, ph)),
+            expected,
+            "panel {i}"
+        );
     }
     // The bar's ends are the colours of the range's ends, as in the panels: the nearest
     // valid depth of the input (1.0 = near) is the bar's bottom colour.
@@ -118,7 +126,10 @@ fn a_depth_picture_names_its_panels_and_shares_one_colour_bar() {
     );
     // The caption bar above a panel holds light text.
     let caption = region(&picture, (x0, y0 - CAPTION_HEIGHT), (pw, CAPTION_HEIGHT));
-    assert!(caption.data().iter().any(|&v| v > 150), "a caption is drawn");
+    assert!(
+        caption.data().iter().any(|&v| v > 150),
+        "a caption is drawn"
+    );
 }
 
 #[test]
@@ -255,7 +266,11 @@ fn the_epi_picture_names_its_bands_and_row() {
     for (i, &(x, y)) in layout.panels.iter().enumerate() {
         assert_eq!(x, GAP);
         if i > 0 {
-            assert_eq!(y, layout.panels[i - 1].1 + band.1 + GAP + CAPTION_HEIGHT, "stacked");
+            assert_eq!(
+                y,
+                layout.panels[i - 1].1 + band.1 + GAP + CAPTION_HEIGHT,
+                "stacked"
+            );
         }
         let expected = Image::from_fn(band.0, band.1, 3, |bx, by, c| {
             bands[i].get(bx / stretch, by, c)
@@ -264,7 +279,10 @@ fn the_epi_picture_names_its_bands_and_row() {
     }
     // At least two title lines above the bands (wrapped to the picture's width).
     let titles = layout.panels[0].1 - GAP - CAPTION_HEIGHT;
-    assert!(titles % TITLE_HEIGHT == 0 && titles >= 2 * TITLE_HEIGHT, "{titles}");
+    assert!(
+        titles.is_multiple_of(TITLE_HEIGHT) && titles >= 2 * TITLE_HEIGHT,
+        "{titles}"
+    );
     let (low, high) = slices.depth_range().unwrap();
     let scale = tcod_fusion::colour_bar::ColourScale::depth(low, high);
     let (bx, by) = layout.bars[0];
