@@ -85,8 +85,49 @@ pub fn same_conv(
 }
 
 /// Runs an `rconv`: reflection padding by one pixel, then the unpadded 3×3 convolution.
+///
+/// On burn-flex outside autodiff this is [`crate::cpu_conv`]'s kernel, which reads the
+/// reflected borders while staging the input instead of building a padded tensor; autodiff
+/// and the GPU backends run burn's pad and convolution.
 pub fn reflect_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
-    conv.forward(reflect_pad1(x))
+    let label = conv_label(conv, &x);
+    match record(&label, || crate::cpu_conv::flex::try_conv2d(conv, x, true)) {
+        Ok(y) => y,
+        Err(x) => {
+            let padded = reflect_pad1(x);
+            record(&label, || conv.forward(padded))
+        }
+    }
+}
+
+/// Runs a convolution with its own (zero) padding, e.g. a [`same_conv`]: [`crate::cpu_conv`]'s
+/// kernel on burn-flex outside autodiff, burn's `Conv2d::forward` otherwise.
+pub fn zero_pad_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    let label = conv_label(conv, &x);
+    record(&label, || {
+        match crate::cpu_conv::flex::try_conv2d(conv, x, false) {
+            Ok(y) => y,
+            Err(x) => conv.forward(x),
+        }
+    })
+}
+
+/// `conv 3x3 52→24 @512x512`: how `--profile` names a convolution.
+fn conv_label(conv: &Conv2d, x: &Tensor<4>) -> String {
+    let [_, channels_in, height, width] = x.dims();
+    let [channels_out, _, kernel, _] = conv.weight.dims();
+    format!("conv {kernel}x{kernel} {channels_in}→{channels_out} @{height}x{width}")
+}
+
+/// `label channels @HxW` of a tensor, for `--profile`.
+fn op_label(op: &str, x: &Tensor<4>) -> String {
+    let [_, channels, height, width] = x.dims();
+    format!("{op} {channels}ch @{height}x{width}")
+}
+
+/// [`profile::record`](crate::cpu_conv::profile::record) with a label made beforehand.
+fn record<T>(label: &str, op: impl FnOnce() -> T) -> T {
+    crate::cpu_conv::profile::record(|| label.to_string(), op)
 }
 
 /// Reflection padding by one pixel on every side (PyTorch's `ReflectionPad2d(1)`).
@@ -94,6 +135,10 @@ pub fn reflect_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
 /// Built from two concatenations: burn-flex has no native pad kernel, and its generic one is
 /// several times slower than copying, which mattered for a network made of padded convolutions.
 pub fn reflect_pad1(x: Tensor<4>) -> Tensor<4> {
+    record(&op_label("reflect pad", &x), || reflect_pad1_cat(x))
+}
+
+fn reflect_pad1_cat(x: Tensor<4>) -> Tensor<4> {
     let [_, _, height, width] = x.dims();
     if height < 2 || width < 2 {
         // A reflection of a one-pixel side is undefined (PyTorch raises, burn panics): 16×16
@@ -188,11 +233,11 @@ impl ResBlock {
     }
 
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let skip = relu(self.skip.forward(x.clone()));
+        let skip = relu(zero_pad_conv(&self.skip, x.clone()));
         let y = leaky_relu(self.bn1.forward(x), LEAKY_SLOPE);
-        let y = self.conv1.forward(y);
+        let y = zero_pad_conv(&self.conv1, y);
         let y = leaky_relu(self.bn2.forward(y), LEAKY_SLOPE);
-        self.conv2.forward(y) + skip
+        zero_pad_conv(&self.conv2, y) + skip
     }
 
     /// Elements of the batch-norm running statistics: buffers, not parameters.
@@ -205,6 +250,13 @@ impl ResBlock {
 
 /// `pool`: max-pool, kernel 3, stride 2, padding 1 (padding never wins the max).
 pub fn max_pool(x: Tensor<4>) -> Tensor<4> {
+    let label = op_label("max pool", &x);
+    record(&label, || {
+        crate::cpu_conv::flex::try_max_pool(x).unwrap_or_else(max_pool3)
+    })
+}
+
+fn max_pool3(x: Tensor<4>) -> Tensor<4> {
     max_pool2d(
         x,
         MaxPoolOptions::new([3, 3])
@@ -215,6 +267,14 @@ pub fn max_pool(x: Tensor<4>) -> Tensor<4> {
 
 /// Bilinear resampling to `size` = `[height, width]`.
 pub fn resize_bilinear(x: Tensor<4>, size: [usize; 2], align_corners: bool) -> Tensor<4> {
+    match crate::cpu_conv::flex::try_resize_bilinear(x, size, align_corners) {
+        Ok(y) => y,
+        Err(x) => interpolate_bilinear(x, size, align_corners),
+    }
+}
+
+/// burn's bilinear `interpolate`.
+fn interpolate_bilinear(x: Tensor<4>, size: [usize; 2], align_corners: bool) -> Tensor<4> {
     interpolate(
         x,
         InterpolateOptions::new(InterpolateMode::Bilinear)
@@ -232,9 +292,14 @@ pub fn resize_bilinear(x: Tensor<4>, size: [usize; 2], align_corners: bool) -> T
 pub fn upsample2(x: Tensor<4>, align_corners: bool) -> Tensor<4> {
     let [_, _, height, width] = x.dims();
     if align_corners {
-        return resize_bilinear(x, [2 * height, 2 * width], true);
+        let label = op_label("up x2 (align corners)", &x);
+        return record(&label, || resize_bilinear(x, [2 * height, 2 * width], true));
     }
-    upsample2_dim(upsample2_dim(x, 3), 2)
+    let label = op_label("up x2", &x);
+    record(&label, || {
+        crate::cpu_conv::flex::try_resize_bilinear(x, [2 * height, 2 * width], false)
+            .unwrap_or_else(|x| upsample2_dim(upsample2_dim(x, 3), 2))
+    })
 }
 
 /// Bilinear ×2 (`align_corners=false`) along `dim`.
@@ -272,7 +337,10 @@ fn upsample2_dim(x: Tensor<4>, dim: usize) -> Tensor<4> {
 /// `down`: bilinear ×½ with `align_corners=false` (for even sizes, the mean of each 2×2 block).
 pub fn downsample2(x: Tensor<4>) -> Tensor<4> {
     let [_, _, height, width] = x.dims();
-    resize_bilinear(x, [height / 2, width / 2], false)
+    let label = op_label("down x1/2", &x);
+    record(&label, || {
+        resize_bilinear(x, [height / 2, width / 2], false)
+    })
 }
 
 #[cfg(test)]
@@ -341,8 +409,11 @@ mod tests {
         for dims in [[1, 3, 4, 6], [2, 1, 1, 3], [1, 2, 5, 1]] {
             let x = random(dims);
             let [_, _, h, w] = dims;
-            let expected = resize_bilinear(x.clone(), [2 * h, 2 * w], false);
-            assert!(max_abs_diff(upsample2(x, false), expected) < 1e-6);
+            let expected = interpolate_bilinear(x.clone(), [2 * h, 2 * w], false);
+            assert!(max_abs_diff(upsample2(x.clone(), false), expected.clone()) < 1e-6);
+            // The burn-ops version autodiff and the GPUs run.
+            let separable = upsample2_dim(upsample2_dim(x, 3), 2);
+            assert!(max_abs_diff(separable, expected) < 1e-6);
         }
     }
 }

@@ -6,6 +6,7 @@
 
 pub mod bundle;
 pub mod complexity;
+pub mod cpu_conv;
 pub mod device;
 pub mod error;
 pub mod input;

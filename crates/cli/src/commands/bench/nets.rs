@@ -6,7 +6,10 @@ use std::time::Instant;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use tcod_nets::complexity::complexity;
+use tcod_nets::cpu_conv::profile::LayerTime;
 use tcod_nets::input::tensor_to_vec;
+use tcod_nets::layers::ConvNormPair;
+use tcod_nets::unet::UNet;
 use tcod_nets::weights::HostTensor;
 use tcod_nets::{
     compiled_devices, Device, NetKind, NormKind, SpatialFusionNet, TemporalFusionNet, Tensor,
@@ -32,6 +35,12 @@ pub struct Args {
     /// Print the results as JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// After the timed passes, run one more per network and device with every layer timed,
+    /// and print the split: convolutions by kernel, channels and resolution, pads, pooling,
+    /// resampling, the norms (timed alone at their shapes) and the rest (activations,
+    /// concatenations, crops). Honest on CPU backends, which run eagerly.
+    #[arg(long)]
+    profile: bool,
 }
 
 /// One network on one device.
@@ -45,6 +54,99 @@ struct Timing {
     min_ms: f64,
     gmacs: f64,
     gmac_per_s: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    profile: Option<Profile>,
+}
+
+/// The per-layer split of one profiled pass.
+#[derive(serde::Serialize)]
+struct Profile {
+    /// Wall time of the profiled pass.
+    total_ms: f64,
+    layers: Vec<ProfiledLayer>,
+    /// Every normalisation layer run alone on an input of its shape, summed.
+    norms_alone_ms: f64,
+    /// What the layers and norms leave of the total: activations, concatenations, crops.
+    rest_ms: f64,
+}
+
+#[derive(serde::Serialize)]
+struct ProfiledLayer {
+    label: String,
+    calls: usize,
+    ms: f64,
+}
+
+impl Profile {
+    fn new(total_ms: f64, layers: Vec<LayerTime>, norms_alone_ms: f64) -> Self {
+        let layers: Vec<ProfiledLayer> = layers
+            .into_iter()
+            .map(|layer| ProfiledLayer {
+                label: layer.label,
+                calls: layer.calls,
+                ms: layer.total.as_secs_f64() * 1e3,
+            })
+            .collect();
+        let recorded: f64 = layers.iter().map(|layer| layer.ms).sum();
+        Self {
+            total_ms,
+            layers,
+            norms_alone_ms,
+            rest_ms: total_ms - recorded - norms_alone_ms,
+        }
+    }
+
+    /// The layers, then the totals per kind of operation.
+    fn print(&self, heading: &str) {
+        println!("\n{heading}: profiled pass {:.1} ms", self.total_ms);
+        println!(
+            "  {:<40} {:>5} {:>9} {:>6}",
+            "layer", "calls", "ms", "share"
+        );
+        let share = |ms: f64| 100.0 * ms / self.total_ms;
+        for layer in &self.layers {
+            println!(
+                "  {:<40} {:>5} {:>9.1} {:>5.1}%",
+                layer.label,
+                layer.calls,
+                layer.ms,
+                share(layer.ms)
+            );
+        }
+        let mut kinds: Vec<(String, f64)> = Vec::new();
+        for layer in &self.layers {
+            let kind = layer_kind(&layer.label);
+            match kinds.iter_mut().find(|(name, _)| *name == kind) {
+                Some((_, ms)) => *ms += layer.ms,
+                None => kinds.push((kind, layer.ms)),
+            }
+        }
+        kinds.push(("norms (each timed alone)".into(), self.norms_alone_ms));
+        kinds.push((
+            "rest (activations, concatenations, crops)".into(),
+            self.rest_ms,
+        ));
+        kinds.sort_by(|a, b| b.1.total_cmp(&a.1));
+        println!("  by kind:");
+        for (kind, ms) in kinds {
+            println!("  {kind:<46} {ms:>9.1} {:>5.1}%", share(ms));
+        }
+    }
+}
+
+/// `conv 3x3 @256x256`, `max pool`, `reflect pad`…: a label without its channel counts.
+fn layer_kind(label: &str) -> String {
+    match label.split_once(" @") {
+        Some((name, size)) if name.starts_with("conv ") => {
+            let kernel = name.split_whitespace().nth(1).unwrap_or("?");
+            format!("conv {kernel} @{size}")
+        }
+        _ => label
+            .split_whitespace()
+            .take_while(|word| !word.ends_with("ch") && !word.starts_with('@'))
+            .collect::<Vec<_>>()
+            .join(" "),
+    }
 }
 
 /// A deterministic, smooth-ish input in [0.1, 1.1] (inverse depth and colour alike).
@@ -79,6 +181,96 @@ fn time_passes(
     Ok((times[times.len() / 2], times[0]))
 }
 
+/// [`time_passes`], then with `profile` one more pass with every layer timed.
+fn measure(
+    repeats: usize,
+    profile: bool,
+    progress: &ProgressBar,
+    mut pass: impl FnMut() -> anyhow::Result<()>,
+    norms_ms: impl FnOnce() -> anyhow::Result<f64>,
+) -> anyhow::Result<((f64, f64), Option<Profile>)> {
+    let times = time_passes(repeats, progress, &mut pass)?;
+    if !profile {
+        return Ok((times, None));
+    }
+    let start = Instant::now();
+    let (result, layers) = tcod_nets::cpu_conv::profile::profile(&mut pass);
+    let total_ms = start.elapsed().as_secs_f64() * 1e3;
+    result?;
+    Ok((times, Some(Profile::new(total_ms, layers, norms_ms()?))))
+}
+
+/// Wall time of `norm` on a deterministic input of `dims` (after one untimed run).
+fn norm_alone_ms(
+    forward: impl Fn(Tensor<4>) -> Tensor<4>,
+    dims: [usize; 4],
+    device: &Device,
+) -> anyhow::Result<f64> {
+    let [_, channels, height, width] = dims;
+    let x = test_input(channels, height, width, device);
+    tensor_to_vec(forward(x.clone()))?;
+    let start = Instant::now();
+    tensor_to_vec(forward(x))?;
+    Ok(start.elapsed().as_secs_f64() * 1e3)
+}
+
+/// The two norms of a [`ConvNormPair`] running at `size`.
+fn pair_norms_ms(pair: &ConvNormPair, size: [usize; 2], device: &Device) -> anyhow::Result<f64> {
+    let [height, width] = size;
+    let mut total = 0.0;
+    for (conv, norm) in [(&pair.conv1, &pair.norm1), (&pair.conv2, &pair.norm2)] {
+        let channels = conv.weight.dims()[0];
+        total += norm_alone_ms(|x| norm.forward(x), [1, channels, height, width], device)?;
+    }
+    Ok(total)
+}
+
+/// The norms of a U-Net whose input is `size` (its level 0 runs at `size`).
+fn unet_norms_ms(unet: &UNet, size: [usize; 2], device: &Device) -> anyhow::Result<f64> {
+    // The networks' U-Nets run on `pool(f)`: half the input size.
+    let [height, width] = [size[0] / 2, size[1] / 2];
+    let mut total = 0.0;
+    for (level, pairs) in unet.levels.iter().enumerate() {
+        let at = [height >> level, width >> level];
+        total += pair_norms_ms(&pairs.pre, at, device)? + pair_norms_ms(&pairs.post, at, device)?;
+    }
+    let depth = unet.levels.len();
+    Ok(total + pair_norms_ms(&unet.bottom, [height >> depth, width >> depth], device)?)
+}
+
+/// Θ's norms: the towers' batch norms at ½, `pre`, the U-Net and the head's norm.
+fn temporal_norms_ms(
+    net: &TemporalFusionNet,
+    size: [usize; 2],
+    device: &Device,
+) -> anyhow::Result<f64> {
+    let [height, width] = size;
+    let mut total =
+        pair_norms_ms(&net.pre, size, device)? + unet_norms_ms(&net.unet, size, device)?;
+    let head_channels = net.post_conv1.weight.dims()[0];
+    total += norm_alone_ms(
+        |x| net.post_norm.forward(x),
+        [1, head_channels, height, width],
+        device,
+    )?;
+    for block in net.dfeats.iter().chain(&net.cfeats) {
+        let [channels_in, channels_out] =
+            [block.conv1.weight.dims()[1], block.conv1.weight.dims()[0]];
+        let half = [height / 2, width / 2];
+        total += norm_alone_ms(
+            |x| block.bn1.forward(x),
+            [1, channels_in, half[0], half[1]],
+            device,
+        )?;
+        total += norm_alone_ms(
+            |x| block.bn2.forward(x),
+            [1, channels_out, half[0], half[1]],
+            device,
+        )?;
+    }
+    Ok(total)
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.repeats > 0, "--repeats must be at least 1");
     let (height, width) = args.size;
@@ -106,29 +298,37 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         for &net in &nets {
             progress.set_message(format!("{net} on {device_name}"));
             let figures = complexity(net, height, width);
-            let (median_ms, min_ms) = match net {
+            let padded = [figures.padded_height, figures.padded_width];
+            let measured: anyhow::Result<((f64, f64), Option<Profile>)> = match net {
                 NetKind::Temporal => {
                     let model = TemporalFusionNet::new(NormKind::Layer, &device);
                     let inputs = [(1, "d"), (3, "c"), (1, "dp"), (3, "cp")]
                         .map(|(channels, _)| test_input(channels, height, width, &device));
-                    time_passes(args.repeats, &progress, || {
+                    let mut pass = || {
                         let [d, c, dp, cp] = inputs.clone();
                         let alpha = model.forward_padded(d, c, dp, cp)?;
                         tensor_to_vec(alpha)?;
                         Ok(())
+                    };
+                    measure(args.repeats, args.profile, &progress, &mut pass, || {
+                        temporal_norms_ms(&model, padded, &device)
                     })
                 }
                 NetKind::Spatial => {
                     let model = SpatialFusionNet::new(NormKind::Layer, &device);
                     let input = test_input(4, height, width, &device);
-                    time_passes(args.repeats, &progress, || {
+                    let mut pass = || {
                         let s = model.forward_padded(input.clone())?;
                         tensor_to_vec(s)?;
                         Ok(())
+                    };
+                    measure(args.repeats, args.profile, &progress, &mut pass, || {
+                        unet_norms_ms(&model.unet, padded, &device)
                     })
                 }
-            }
-            .with_context(|| format!("timing {net} on {device_name}"))?;
+            };
+            let ((median_ms, min_ms), profile) =
+                measured.with_context(|| format!("timing {net} on {device_name}"))?;
             let gmacs = figures.macs as f64 / 1e9;
             timings.push(Timing {
                 net: net.name(),
@@ -139,6 +339,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 min_ms,
                 gmacs,
                 gmac_per_s: gmacs / (median_ms / 1e3),
+                profile,
             });
         }
     }
@@ -161,6 +362,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 t.gmacs,
                 t.gmac_per_s
             );
+        }
+        for t in &timings {
+            if let Some(profile) = &t.profile {
+                profile.print(&format!(
+                    "{} on {}, {}x{}",
+                    t.net, t.device, t.height, t.width
+                ));
+            }
         }
     }
     Ok(ExitCode::SUCCESS)

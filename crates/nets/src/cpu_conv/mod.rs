@@ -1,0 +1,293 @@
+//! A direct 2-D convolution for the CPU inference path: NCHW in, NCHW out, stride 1, with the
+//! padding (zero or one-pixel reflection) folded into the pass that stages the input.
+//!
+//! burn-flex runs every convolution as im2col + gemm behind an NCHW→NHWC conversion; with the
+//! 24–96 channels of Θ and Φ that leaves most FMA units idle. Here each image is cut into bands
+//! of output rows; a band's padded input rows are staged once into a per-thread buffer whose
+//! rows are `W + 2p` wide, so that output pixel `(y, x)` sits at flat index `y·(W+2p) + x` and
+//! every kernel tap is one constant offset away: the whole band is one 1-D problem, vectorised
+//! along the flat index, register-blocked over four output channels (a few columns per row are
+//! computed and thrown away). The micro-kernel is chosen at run time: AVX-512 or AVX2+FMA
+//! where the CPU has them, a portable one otherwise.
+//!
+//! Exactness and determinism: every output element is `bias`, then one fused multiply-add per
+//! input channel and tap in the fixed order (channel, row, column), whatever the vector width,
+//! the band or the thread that computes it. The three micro-kernels therefore give the same
+//! bits, and so do 1, 2 or 4 threads. Against burn's im2col + gemm (another summation order)
+//! the results agree to f32 rounding.
+//!
+//! [`flex`] is the seam to burn: it reads a flex tensor's storage in place and wraps the result
+//! without a copy; tensors on other backends or under autodiff are left to burn.
+
+pub mod flex;
+mod kernel;
+pub mod profile;
+pub mod resample;
+mod stage;
+
+pub use kernel::Isa;
+
+use rayon::prelude::*;
+
+/// How the input is extended beyond its borders.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Padding {
+    /// `p` zeros on every side (`Zero(0)` is a valid convolution).
+    Zero(usize),
+    /// One pixel of reflection on every side (PyTorch's `ReflectionPad2d(1)`); an image with
+    /// a side of one pixel is extended by repetition instead, as
+    /// [`crate::layers::reflect_pad1`] does.
+    Reflect1,
+}
+
+impl Padding {
+    /// Pixels added on each side.
+    pub fn pixels(self) -> usize {
+        match self {
+            Padding::Zero(pixels) => pixels,
+            Padding::Reflect1 => 1,
+        }
+    }
+}
+
+/// The shape of one convolution: input `[batch, channels_in, height, width]`, a square kernel,
+/// stride 1, no dilation, one group.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ConvShape {
+    pub batch: usize,
+    pub channels_in: usize,
+    pub height: usize,
+    pub width: usize,
+    pub channels_out: usize,
+    pub kernel: usize,
+    pub padding: Padding,
+}
+
+/// Why a convolution cannot run here (the caller then uses burn's).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ConvError {
+    #[error("an empty dimension in {0:?}")]
+    Empty(ConvShape),
+    #[error("kernel {kernel} is larger than the padded input {height}x{width}")]
+    KernelTooLarge {
+        kernel: usize,
+        height: usize,
+        width: usize,
+    },
+    #[error("{what} holds {got} values, the shape needs {expected}")]
+    Length {
+        what: &'static str,
+        got: usize,
+        expected: usize,
+    },
+}
+
+impl ConvShape {
+    /// Rows and columns of the input once padded.
+    fn padded(&self) -> (usize, usize) {
+        let pad = 2 * self.padding.pixels();
+        (self.height + pad, self.width + pad)
+    }
+
+    /// `[height, width]` of the output.
+    pub fn output_size(&self) -> [usize; 2] {
+        let (height, width) = self.padded();
+        [height + 1 - self.kernel, width + 1 - self.kernel]
+    }
+
+    /// Elements of the input, the weights and the output.
+    fn lengths(&self) -> (usize, usize, usize) {
+        let [out_height, out_width] = self.output_size();
+        (
+            self.batch * self.channels_in * self.height * self.width,
+            self.channels_out * self.channels_in * self.kernel * self.kernel,
+            self.batch * self.channels_out * out_height * out_width,
+        )
+    }
+
+    fn check(&self, input: usize, weight: usize, bias: Option<usize>) -> Result<(), ConvError> {
+        if [
+            self.batch,
+            self.channels_in,
+            self.height,
+            self.width,
+            self.channels_out,
+            self.kernel,
+        ]
+        .contains(&0)
+        {
+            return Err(ConvError::Empty(*self));
+        }
+        let (height, width) = self.padded();
+        if self.kernel > height || self.kernel > width {
+            return Err(ConvError::KernelTooLarge {
+                kernel: self.kernel,
+                height,
+                width,
+            });
+        }
+        let (expected_input, expected_weight, _) = self.lengths();
+        let checks = [
+            ("the input", input, expected_input),
+            ("the weights", weight, expected_weight),
+            (
+                "the bias",
+                bias.unwrap_or(self.channels_out),
+                self.channels_out,
+            ),
+        ];
+        for (what, got, expected) in checks {
+            if got != expected {
+                return Err(ConvError::Length {
+                    what,
+                    got,
+                    expected,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Output channels computed together by one micro-kernel call (the packed weights' block).
+pub(crate) const CHANNEL_BLOCK: usize = 4;
+
+/// Weights `[out, in, k, k]` repacked as `[out / 4][in][k][k][4]` (zeros past the last output
+/// channel), so that a micro-kernel reads the four weights of one tap from one place.
+fn pack_weights(shape: &ConvShape, weight: &[f32]) -> Vec<f32> {
+    let taps = shape.kernel * shape.kernel;
+    let per_out = shape.channels_in * taps;
+    let blocks = shape.channels_out.div_ceil(CHANNEL_BLOCK);
+    let mut packed = vec![0.0; blocks * per_out * CHANNEL_BLOCK];
+    for (out, filter) in weight.chunks_exact(per_out).enumerate() {
+        let block = &mut packed[(out / CHANNEL_BLOCK) * per_out * CHANNEL_BLOCK..];
+        let lane = out % CHANNEL_BLOCK;
+        for (index, &value) in filter.iter().enumerate() {
+            block[index * CHANNEL_BLOCK + lane] = value;
+        }
+    }
+    packed
+}
+
+/// How the output is cut into tasks: bands of `rows` output rows (the last may be shorter)
+/// and groups of `blocks_per_group` channel blocks. Results do not depend on it: every output
+/// element is computed the same way whichever task computes it.
+#[derive(Debug, Clone, Copy)]
+struct Split {
+    rows: usize,
+    bands: usize,
+    blocks_per_group: usize,
+    groups: usize,
+}
+
+impl Split {
+    fn new(shape: &ConvShape, tile_len: usize) -> Self {
+        // A band long enough that the tile past its end wastes little (≤ 1/8)…
+        const MIN_TILES: usize = 8;
+        // …and enough tasks to keep a few threads busy on small images.
+        const MIN_TASKS: usize = 8;
+        let [out_height, _] = shape.output_size();
+        let (_, padded_width) = shape.padded();
+        let rows = (MIN_TILES * tile_len)
+            .div_ceil(padded_width)
+            .clamp(1, out_height);
+        let bands = out_height.div_ceil(rows);
+        let rows = out_height.div_ceil(bands);
+        let blocks = shape.channels_out.div_ceil(CHANNEL_BLOCK);
+        let groups = MIN_TASKS
+            .div_ceil(shape.batch * bands)
+            .clamp(1, blocks.div_ceil(4).max(1));
+        let blocks_per_group = blocks.div_ceil(groups);
+        Self {
+            rows,
+            bands,
+            blocks_per_group,
+            groups: blocks.div_ceil(blocks_per_group),
+        }
+    }
+}
+
+/// The convolution of `input` (`[batch, in, height, width]`, row-major) with `weight`
+/// (`[out, in, k, k]`) and `bias`, on the best micro-kernel this CPU has. Returns the output,
+/// `[batch, out, height', width']` with `[height', width'] = shape.output_size()`.
+pub fn conv2d(
+    shape: &ConvShape,
+    input: &[f32],
+    weight: &[f32],
+    bias: Option<&[f32]>,
+) -> Result<Vec<f32>, ConvError> {
+    conv2d_with(Isa::detect(), shape, input, weight, bias)
+}
+
+/// [`conv2d`] on a chosen micro-kernel; one the CPU lacks falls back to the best it has.
+pub fn conv2d_with(
+    isa: Isa,
+    shape: &ConvShape,
+    input: &[f32],
+    weight: &[f32],
+    bias: Option<&[f32]>,
+) -> Result<Vec<f32>, ConvError> {
+    shape.check(input.len(), weight.len(), bias.map(<[f32]>::len))?;
+    let isa = if isa.is_available() {
+        isa
+    } else {
+        Isa::detect()
+    };
+    let packed = pack_weights(shape, weight);
+    let blocks = shape.channels_out.div_ceil(CHANNEL_BLOCK);
+    let mut bias_padded = vec![0.0; blocks * CHANNEL_BLOCK];
+    if let Some(bias) = bias {
+        bias_padded[..shape.channels_out].copy_from_slice(bias);
+    }
+    let [out_height, out_width] = shape.output_size();
+    let (_, _, output_len) = shape.lengths();
+    let mut output = vec![0.0f32; output_len];
+    let split = Split::new(shape, isa.tile_len());
+    let image_in = shape.channels_in * shape.height * shape.width;
+    let image_out = shape.channels_out * out_height * out_width;
+    let output_base = SharedOutput(output.as_mut_ptr());
+    let tasks_per_image = split.bands * split.groups;
+    (0..shape.batch * tasks_per_image)
+        .into_par_iter()
+        .for_each_init(stage::Scratch::default, |scratch, task| {
+            let image = task / tasks_per_image;
+            let band = (task % tasks_per_image) / split.groups;
+            let group = task % split.groups;
+            let first_row = band * split.rows;
+            let band = stage::Band {
+                first_row,
+                rows: split.rows.min(out_height - first_row),
+            };
+            let first_block = group * split.blocks_per_group;
+            let blocks = first_block..(first_block + split.blocks_per_group).min(blocks);
+            let input = &input[image * image_in..(image + 1) * image_in];
+            scratch.stage(shape, input, band, isa.tile_len());
+            scratch.compute(shape, band, blocks.clone(), &packed, &bias_padded, isa);
+            // SAFETY: this task writes rows `band` of the channel planes of `blocks` of image
+            // `image` and nothing else; tasks cover disjoint (image, band, group) triples, so
+            // no two touch the same element, and `output` outlives the parallel loop.
+            unsafe {
+                scratch.write_out(
+                    shape,
+                    band,
+                    blocks,
+                    output_base.get().add(image * image_out),
+                )
+            };
+        });
+    Ok(output)
+}
+
+/// The output buffer, shared by tasks that write disjoint parts of it.
+#[derive(Clone, Copy)]
+struct SharedOutput(*mut f32);
+
+// SAFETY: only used for disjoint writes, see `conv2d_with`.
+unsafe impl Send for SharedOutput {}
+unsafe impl Sync for SharedOutput {}
+
+impl SharedOutput {
+    fn get(self) -> *mut f32 {
+        self.0
+    }
+}

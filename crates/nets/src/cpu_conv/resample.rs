@@ -1,0 +1,177 @@
+//! The fixed resampling operators of the networks on NCHW planes: max-pool 3×3 / 2 / 1 and
+//! separable bilinear resizing (`align_corners` true or false).
+//!
+//! Each plane is independent, so planes are split over threads and every output value is
+//! computed the same way whatever the thread count. The max-pool is exact (a maximum of the
+//! same values, whatever the order); bilinear values are `w₀·x₀ + w₁·x₁` per axis, width
+//! first, with PyTorch's source coordinates, and agree with burn's `interpolate` to rounding.
+
+use rayon::prelude::*;
+
+/// Planes below this many output values are grouped per task (thread hand-off dominates).
+const MIN_TASK_VALUES: usize = 16 * 1024;
+
+/// Output side of the max-pool (kernel 3, stride 2, padding 1) for an input side.
+pub fn pool_size(size: usize) -> usize {
+    (size - 1) / 2 + 1
+}
+
+/// Max-pool kernel 3, stride 2, padding 1 (padding never wins) of `planes` planes of
+/// `height × width`; returns `planes` planes of `pool_size(height) × pool_size(width)`.
+pub fn max_pool3_stride2(input: &[f32], planes: usize, height: usize, width: usize) -> Vec<f32> {
+    assert_eq!(input.len(), planes * height * width, "max-pool input length");
+    assert!(height > 0 && width > 0, "max-pool of an empty plane");
+    let (out_height, out_width) = (pool_size(height), pool_size(width));
+    let mut output = vec![0.0f32; planes * out_height * out_width];
+    let per_task = (MIN_TASK_VALUES / (out_height * out_width)).max(1);
+    output
+        .par_chunks_mut(per_task * out_height * out_width)
+        .zip(input.par_chunks(per_task * height * width))
+        .for_each(|(out_planes, in_planes)| {
+            let mut row_max = vec![0.0f32; out_width];
+            for (out, plane) in out_planes
+                .chunks_exact_mut(out_height * out_width)
+                .zip(in_planes.chunks_exact(height * width))
+            {
+                for (oy, out_row) in out.chunks_exact_mut(out_width).enumerate() {
+                    // Rows 2·oy − 1, 2·oy, 2·oy + 1 that exist.
+                    let rows = (2 * oy).saturating_sub(1)..(2 * oy + 2).min(height);
+                    for (r, y) in rows.enumerate() {
+                        let row = &plane[y * width..(y + 1) * width];
+                        horizontal_max3(row, &mut row_max);
+                        if r == 0 {
+                            out_row.copy_from_slice(&row_max);
+                        } else {
+                            for (o, &m) in out_row.iter_mut().zip(&row_max) {
+                                *o = o.max(m);
+                            }
+                        }
+                    }
+                }
+            }
+        });
+    output
+}
+
+/// `out[i] = max(row[2i − 1], row[2i], row[2i + 1])` over the entries that exist.
+#[inline]
+fn horizontal_max3(row: &[f32], out: &mut [f32]) {
+    let width = row.len();
+    for (i, o) in out.iter_mut().enumerate() {
+        let centre = 2 * i;
+        let mut m = row[centre];
+        if centre > 0 {
+            m = m.max(row[centre - 1]);
+        }
+        if centre + 1 < width {
+            m = m.max(row[centre + 1]);
+        }
+        *o = m;
+    }
+}
+
+/// The two source indices and weights of each output position along one axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Tap {
+    first: usize,
+    second: usize,
+    first_weight: f32,
+    second_weight: f32,
+}
+
+/// PyTorch's bilinear source coordinates along an axis of `input` → `output` values.
+fn taps(input: usize, output: usize, align_corners: bool) -> Vec<Tap> {
+    (0..output)
+        .map(|o| {
+            let source = if align_corners {
+                if output > 1 {
+                    o as f64 * (input - 1) as f64 / (output - 1) as f64
+                } else {
+                    0.0
+                }
+            } else {
+                ((o as f64 + 0.5) * input as f64 / output as f64 - 0.5).max(0.0)
+            };
+            let first = (source.floor() as usize).min(input - 1);
+            let second = (first + 1).min(input - 1);
+            let fraction = (source - first as f64) as f32;
+            Tap {
+                first,
+                second,
+                first_weight: 1.0 - fraction,
+                second_weight: fraction,
+            }
+        })
+        .collect()
+}
+
+/// Bilinear resizing of `planes` planes of `height × width` to `size` = `[height', width']`.
+pub fn resize_bilinear(
+    input: &[f32],
+    planes: usize,
+    height: usize,
+    width: usize,
+    size: [usize; 2],
+    align_corners: bool,
+) -> Vec<f32> {
+    assert_eq!(input.len(), planes * height * width, "resize input length");
+    assert!(height > 0 && width > 0, "resize of an empty plane");
+    let [out_height, out_width] = size;
+    let rows = taps(height, out_height, align_corners);
+    let columns = taps(width, out_width, align_corners);
+    let mut output = vec![0.0f32; planes * out_height * out_width];
+    if output.is_empty() {
+        return output;
+    }
+    let per_task = (MIN_TASK_VALUES / (out_height * out_width)).max(1);
+    output
+        .par_chunks_mut(per_task * out_height * out_width)
+        .zip(input.par_chunks(per_task * height * width))
+        .for_each(|(out_planes, in_planes)| {
+            // The plane resized along its width, every input row.
+            let mut wide = vec![0.0f32; height * out_width];
+            for (out, plane) in out_planes
+                .chunks_exact_mut(out_height * out_width)
+                .zip(in_planes.chunks_exact(height * width))
+            {
+                for (wide_row, row) in wide
+                    .chunks_exact_mut(out_width)
+                    .zip(plane.chunks_exact(width))
+                {
+                    for (o, tap) in wide_row.iter_mut().zip(&columns) {
+                        *o = row[tap.first] * tap.first_weight + row[tap.second] * tap.second_weight;
+                    }
+                }
+                for (out_row, tap) in out.chunks_exact_mut(out_width).zip(&rows) {
+                    let first = &wide[tap.first * out_width..(tap.first + 1) * out_width];
+                    let second = &wide[tap.second * out_width..(tap.second + 1) * out_width];
+                    for ((o, &a), &b) in out_row.iter_mut().zip(first).zip(second) {
+                        *o = a * tap.first_weight + b * tap.second_weight;
+                    }
+                }
+            }
+        });
+    output
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn upsampling_taps_are_the_quarter_weights() {
+        let taps = taps(4, 8, false);
+        assert_eq!((taps[0].first, taps[0].second_weight), (0, 0.0));
+        assert_eq!((taps[2].first, taps[2].first_weight), (0, 0.25));
+        assert_eq!((taps[3].first, taps[3].first_weight), (1, 0.75));
+        assert_eq!((taps[7].first, taps[7].second), (3, 3));
+    }
+
+    #[test]
+    fn max_pool_by_hand() {
+        // 1 plane, 3×4: the windows of output (0, 1) are rows 0–1, columns 1–3.
+        let input = [1.0, 5.0, 2.0, 0.0, 3.0, 1.0, 9.0, 4.0, 7.0, 0.0, 0.0, 8.0];
+        let out = max_pool3_stride2(&input, 1, 3, 4);
+        assert_eq!(out, vec![5.0, 9.0, 7.0, 9.0]);
+    }
+}
