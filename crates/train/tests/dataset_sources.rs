@@ -189,3 +189,102 @@ fn sources_without_an_estimate_or_with_bad_fields_are_refused_naming_the_field()
     let err = open_sources(&recipe.data).err().expect("refused");
     assert!(err.to_string().contains("estimator"), "{err}");
 }
+
+/// Scene `TRAIN/A/<number>` of a FlyingThings3D root: left camera, camera-to-world matrices in
+/// Blender axes (the reader must find that out), disparity for the camera's focal length.
+fn write_flyingthings_scene(root: &Path, number: &str, focal: f64) {
+    use tcod_data::formats::pfm::write_pfm;
+    use tcod_data::formats::Endian;
+    use tcod_geometry::camera::pose_to_opengl_camera_to_world;
+    let (_, frames) = frames();
+    let scene = format!("TRAIN/A/{number}");
+    let rgb_dir = root.join("frames_cleanpass").join(&scene).join("left");
+    let disparity_dir = root.join("disparity").join(&scene).join("left");
+    let camera_dir = root.join("camera_data").join(&scene);
+    for dir in [&rgb_dir, &disparity_dir, &camera_dir] {
+        std::fs::create_dir_all(dir).unwrap();
+    }
+    let mut camera_data = String::new();
+    for (i, frame) in frames.iter().enumerate() {
+        let n = 6 + i;
+        write_rgb8(rgb_dir.join(format!("{n:04}.png")), &frame.render.rgb).unwrap();
+        let disparity = frame.render.depth.map(|&z| {
+            if z > 0.0 {
+                (focal / z as f64) as f32
+            } else {
+                0.0
+            }
+        });
+        write_pfm(
+            disparity_dir.join(format!("{n:04}.pfm")),
+            &disparity,
+            Endian::Little,
+        )
+        .unwrap();
+        let m = pose_to_opengl_camera_to_world(&frame.render.pose);
+        let numbers: Vec<String> = (0..16)
+            .map(|k| format!("{:e}", m[(k / 4, k % 4)]))
+            .collect();
+        camera_data += &format!(
+            "Frame {n}\nL {}\nR {}\n\n",
+            numbers.join(" "),
+            numbers.join(" ")
+        );
+    }
+    std::fs::write(camera_dir.join("camera_data.txt"), camera_data).unwrap();
+}
+
+#[test]
+fn a_flyingthings3d_split_is_read_scene_by_scene_leaving_out_broken_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("FlyingThings3D");
+    let (intrinsics, _) = frames();
+    for number in ["0000", "0001", "0002"] {
+        write_flyingthings_scene(&root, number, intrinsics.fx);
+    }
+    std::fs::remove_file(root.join("camera_data/TRAIN/A/0002/camera_data.txt")).unwrap();
+    let recipe = recipe(&format!(
+        "[[data.sources]]\nkind = \"flyingthings3d\"\nroot = {:?}\nsplit = \"TRAIN\"\npass = \"clean\"\nestimator = \"stereo\"\ndataset_focal = {}\n",
+        root.display().to_string(),
+        intrinsics.fx
+    ))
+    .unwrap();
+    let sources = open_sources(&recipe.data).unwrap();
+    assert_eq!(
+        sources.training.len(),
+        2,
+        "0002 has no camera data and is left out"
+    );
+    let (_, truth) = frames();
+    for source in &sources.training {
+        let frame = source.frame(3).unwrap();
+        assert_eq!(frame.rgb, truth[3].render.rgb);
+        let worst = frame
+            .gt
+            .data()
+            .iter()
+            .zip(truth[3].render.depth.data())
+            .filter(|(_, &t)| t > 0.0)
+            .map(|(&r, &t)| ((r - t) / t).abs())
+            .fold(0.0f32, f32::max);
+        assert!(
+            worst < 1e-5,
+            "{}: depth from disparity off by {worst}",
+            source.name()
+        );
+        // The convention found on the first scene gives the second its true poses too.
+        let relative =
+            frame.pose.world_to_camera() * source.frame(0).unwrap().pose.camera_to_world();
+        let expected =
+            truth[3].render.pose.world_to_camera() * truth[0].render.pose.camera_to_world();
+        assert!(
+            (relative - expected).abs().max() < 1e-9,
+            "{}",
+            source.name()
+        );
+    }
+    let generator = SampleGenerator::new(sources.training, recipe.sample_settings(true)).unwrap();
+    let sample = generator.theta_sample(0, 3).unwrap();
+    assert_eq!(sample.gt.size(), (48, 32));
+    assert!(sample.prior_depth.data().iter().any(|&d| d > 0.0));
+}

@@ -11,6 +11,7 @@
 //! pass = "clean"               # FlyingThings3D default clean, Sintel default final
 //! camera = "left"              # left (default), right, or both (FlyingThings3D)
 //! estimator = "stereo"         # the simulator, or: estimated = "DIR" (+ inverse, or baseline & focal)
+//! # dataset_focal = 450        # FlyingThings3D's focal length (1050 px; 450 for Driving's 15 mm)
 //! ```
 //! `root` (alias `path`) is the data set root for FlyingThings3D and Sintel, the scene folder
 //! for ScanNet and COLMAP, and a native sequence folder or a glob of them for `native` and
@@ -83,6 +84,9 @@ pub struct SourceConfig {
     pub baseline: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub focal: Option<f64>,
+    /// FlyingThings3D's focal length in pixels: 1050 (35 mm), 450 for the 15 mm Driving subset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dataset_focal: Option<f64>,
     /// Seeds the simulator (mixed with each sequence's name).
     #[serde(default)]
     pub seed: u64,
@@ -113,6 +117,14 @@ impl SourceConfig {
                 return Err(format!(
                     "{}: TRAIN or TEST, for flyingthings3d only",
                     field("split")
+                ));
+            }
+        }
+        if let Some(focal) = self.dataset_focal {
+            if self.kind != SourceKind::Flyingthings3d || !(focal.is_finite() && focal > 0.0) {
+                return Err(format!(
+                    "{}: a positive focal length in pixels, for flyingthings3d only",
+                    field("dataset_focal")
                 ));
             }
         }
@@ -429,7 +441,7 @@ fn open_flyingthings(
                 pass,
                 camera,
                 convention,
-                ..FlyingThingsOptions::default()
+                focal: config.dataset_focal.unwrap_or(flyingthings3d::FOCAL_35MM),
             };
             match FlyingThings3D::open(&config.root, scene, options) {
                 Ok(reader) => {
