@@ -7,13 +7,14 @@ use std::process::ExitCode;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use tcod_data::formats::ply::{write_ply, PlyPoint};
-use tcod_data::formats::rgb::write_rgb8;
 use tcod_data::{DepthFormat, Sequence};
 use tcod_fusion::bundle::load_bundle;
-use tcod_fusion::pictures::{colourise, colourise_depth, rgb8, side_by_side, DepthRange};
-use tcod_fusion::{FrameOutput, FusionConfig, GlobalPointCloud, OnlineFuser, StepTimings};
+use tcod_fusion::pictures::{beta_bound, write_frame_pictures};
+use tcod_fusion::video::{mp4_beside, ComparisonVideo, COMPARISON_FILE, FUSED_LABEL};
+use tcod_fusion::{FusionConfig, GlobalPointCloud, OnlineFuser, StepTimings};
 
 use crate::commands::model::device_arg;
+use crate::commands::output::{refuse_aliasing, StagedOutput};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -33,8 +34,11 @@ pub struct Args {
     #[arg(long, default_value = "flex")]
     device: String,
     /// What to write, comma-separated: exr, npy, png16 (fused depth per frame in that format),
-    /// ply (the final global point cloud), vis (pictures: RGB | input depth | output depth, and
-    /// α | β | γ, one colour range per sequence).
+    /// ply (the final global point cloud), vis (labelled pictures per frame in vis/: RGB | input
+    /// depth | prior | fused depth (| ground truth), and α | β | γ, with colour bars; one depth
+    /// scale per sequence), video (comparison.png: an animated PNG, open it in a web browser,
+    /// of RGB | input depth | fused depth (| ground truth) over the whole sequence, each frame
+    /// captioned with its number and OPW; also comparison.mp4 when `ffmpeg` is on PATH).
     #[arg(long, value_enum, value_delimiter = ',', default_value = "exr,ply")]
     save: Vec<Save>,
     /// Fusion settings (TOML, every key optional, as for `tcod export --config`); replaces the
@@ -44,6 +48,9 @@ pub struct Args {
     /// Print the mean time per frame of each stage (splat, Θ, Φ ×2, update, …) at the end.
     #[arg(long)]
     timings: bool,
+    /// Replace an existing --output folder (it is only replaced once the run has succeeded).
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -53,6 +60,7 @@ enum Save {
     Png16,
     Ply,
     Vis,
+    Video,
 }
 
 impl Save {
@@ -61,14 +69,28 @@ impl Save {
             Save::Exr => Some(DepthFormat::Exr),
             Save::Npy => Some(DepthFormat::Npy),
             Save::Png16 => Some(DepthFormat::Png16),
-            Save::Ply | Save::Vis => None,
+            Save::Ply | Save::Vis | Save::Video => None,
         }
     }
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    // The output never lands in an input, and an earlier run is only replaced on request.
+    refuse_aliasing(
+        &args.output,
+        "--output",
+        &[("--input", &args.input), ("--model", &args.model)],
+    )?;
+    if let Some(config) = &args.config {
+        refuse_aliasing(&args.output, "--output", &[("--config", config)])?;
+    }
     let sequence = Sequence::open(&args.input)
         .with_context(|| format!("opening the sequence {}", args.input.display()))?;
+    // Every frame is checked before the first is fused: a bad frame 90 fails in seconds, not
+    // after 89 frames of work.
+    sequence
+        .verify()
+        .with_context(|| format!("checking the frames of {}", args.input.display()))?;
     let device = device_arg(&args.device)?;
     let bundle = load_bundle(&args.model, &device)
         .with_context(|| format!("loading the model bundle {}", args.model.display()))?;
@@ -81,10 +103,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let formats: Vec<DepthFormat> =
         dedup(args.save.iter().filter_map(|s| s.depth_format()).collect());
     let pictures = args.save.contains(&Save::Vis);
-    let depth_dir = args.output.join("depth");
-    let vis_dir = args.output.join("vis");
+    let comparison = args.save.contains(&Save::Video);
+    // Results go to a temporary folder beside --output, moved into place once all is written.
+    let staged = StagedOutput::begin(&args.output, "--output", args.force)?;
+    let output_dir = staged.dir().to_path_buf();
+    let depth_dir = output_dir.join("depth");
+    let vis_dir = output_dir.join("vis");
     for (dir, wanted) in [
-        (&args.output, true),
+        (&output_dir, true),
         (&depth_dir, !formats.is_empty()),
         (&vis_dir, pictures),
     ] {
@@ -92,10 +118,19 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         }
     }
-    let range = if pictures {
-        Some(sequence_depth_range(&sequence)?)
+    let range = if pictures || comparison {
+        Some(tcod_fusion::video::sequence_depth_range(&sequence)?)
     } else {
         None
+    };
+    let mut video = match range.filter(|_| comparison) {
+        Some(range) => Some(ComparisonVideo::for_sequence(
+            &output_dir.join(COMPARISON_FILE),
+            &sequence,
+            range,
+            FUSED_LABEL,
+        )?),
+        None => None,
     };
 
     let frames = sequence.frame_count();
@@ -118,20 +153,38 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             // The first frame renders no prior; leave it out of the per-frame means.
             timings.accumulate(&out.timings);
         }
+        check_finite_output(&out.fused, &name, &args.input)?;
         for format in &formats {
             let path = depth_dir.join(format!("{name}.{}", format.extension()));
             format.write(&path, &out.fused)?;
         }
-        if let Some(range) = range {
-            write_pictures(&vis_dir, &name, &rgb, &depth, &out, range, fuser.config())?;
+        if let Some(range) = range.filter(|_| pictures) {
+            let truth = sequence.read_gt(i)?;
+            let frame = (i, frames);
+            let beta_max = beta_bound(fuser.config());
+            write_frame_pictures(
+                &vis_dir,
+                &name,
+                frame,
+                &rgb,
+                &depth,
+                &out,
+                truth.as_ref(),
+                range,
+                beta_max,
+            )?;
+        }
+        if let Some(video) = &mut video {
+            video.push_sequence_frame(&sequence, i, &rgb, &depth, &out.fused)?;
         }
         progress.inc(1);
     }
     progress.finish_and_clear();
+    let video = video.map(ComparisonVideo::finish).transpose()?;
 
     let points = fuser.point_cloud().len();
     if args.save.contains(&Save::Ply) {
-        let path = args.output.join("pointcloud.ply");
+        let path = output_dir.join("pointcloud.ply");
         write_ply(&path, &ply_points(fuser.point_cloud()))?;
     }
     let timed = frames.saturating_sub(1).max(1) as f64;
@@ -147,12 +200,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "total": ms(timings.total),
         },
     });
-    let summary_path = args.output.join("summary.json");
+    let summary_path = output_dir.join("summary.json");
     fs::write(
         &summary_path,
         serde_json::to_string_pretty(&summary)? + "\n",
     )
     .with_context(|| format!("writing {}", summary_path.display()))?;
+    staged.commit()?;
 
     println!(
         "fused {frames} frames of {} into {}",
@@ -160,6 +214,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.output.display()
     );
     println!("point cloud: {points} points");
+    if let Some(video) = &video {
+        let shown = args.output.join(COMPARISON_FILE);
+        println!(
+            "animated comparison (open in a web browser): {}",
+            shown.display()
+        );
+        if video.mp4.is_some() {
+            println!("  and as MP4: {}", mp4_beside(&shown).display());
+        }
+    }
     if args.timings {
         println!(
             "mean per frame (ms): splat {:.1}, refine {:.1}, temporal (Θ) {:.1}, spatial (Φ ×2) {:.1}, \
@@ -176,6 +240,24 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// Refuses to write a fused frame holding NaN or infinity (a depth map must hold depths or 0
+/// for "none"; inf would pass silently into every later consumer).
+fn check_finite_output(
+    fused: &tcod_geometry::DepthMap,
+    name: &str,
+    input: &Path,
+) -> anyhow::Result<()> {
+    let bad = fused.data().iter().filter(|v| !v.is_finite()).count();
+    if bad > 0 {
+        anyhow::bail!(
+            "frame {name} of {}: the fused depth has {bad} non-finite pixels (NaN or infinity); \
+             the input depth of this frame is likely out of range (depth is metres, 0 = invalid)",
+            input.display()
+        );
+    }
+    Ok(())
+}
+
 fn dedup(mut formats: Vec<DepthFormat>) -> Vec<DepthFormat> {
     let mut seen = Vec::new();
     formats.retain(|f| {
@@ -184,51 +266,6 @@ fn dedup(mut formats: Vec<DepthFormat>) -> Vec<DepthFormat> {
         new
     });
     formats
-}
-
-/// One colour range for the whole sequence, from its input depths (read once more; only when
-/// pictures are asked for).
-fn sequence_depth_range(sequence: &Sequence) -> anyhow::Result<DepthRange> {
-    let mut samples = Vec::new();
-    for i in 0..sequence.frame_count() {
-        samples.extend(DepthRange::sample(&sequence.read_depth(i)?, 7));
-    }
-    DepthRange::from_samples(samples).with_context(|| {
-        format!(
-            "{}: no valid input depth to picture",
-            sequence.dir().display()
-        )
-    })
-}
-
-fn write_pictures(
-    dir: &Path,
-    name: &str,
-    rgb: &tcod_geometry::Image<f32>,
-    depth: &tcod_geometry::DepthMap,
-    out: &FrameOutput,
-    range: DepthRange,
-    config: &FusionConfig,
-) -> anyhow::Result<()> {
-    let depths = side_by_side(&[
-        rgb8(rgb),
-        colourise_depth(depth, range),
-        colourise_depth(&out.fused, range),
-    ]);
-    write_rgb8(dir.join(format!("{name}.png")), &depths)?;
-    // β is bounded by max_w (w_p in units of ρ) or 1 (normalised); α and γ lie in [0, 1].
-    let beta_max = if config.normalise_prior_confidence {
-        1.0
-    } else {
-        config.max_confidence
-    };
-    let weights = side_by_side(&[
-        colourise(&out.alpha, 0.0, 1.0),
-        colourise(&out.beta, 0.0, beta_max),
-        colourise(&out.gamma, 0.0, 1.0),
-    ]);
-    write_rgb8(dir.join(format!("{name}_weights.png")), &weights)?;
-    Ok(())
 }
 
 fn ply_points(cloud: &GlobalPointCloud) -> Vec<PlyPoint> {
