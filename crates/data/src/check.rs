@@ -34,6 +34,7 @@
 //! that does not match gets a warning.
 
 mod flow;
+pub mod units;
 
 pub use flow::{FlowCheckOptions, FlowReport, UNKNOWN_FLOW_THRESHOLD};
 
@@ -152,7 +153,7 @@ impl PoseHypothesis {
             }
             Self::OpenGlCameraToWorld => {
                 "poses look like camera-to-world matrices in OpenGL/Blender camera axes (e.g. Blender's matrix_world); \
-                 convert them with tcod_geometry::camera::pose_from_opengl_camera_to_world"
+                 invert them, then negate the second and third rows (OpenCV camera axes)"
             }
         }
     }
@@ -196,6 +197,10 @@ pub struct CheckReport {
     pub pairs: Vec<PairResult>,
     /// Every pose hypothesis, the stored one first.
     pub hypotheses: Vec<HypothesisResult>,
+    /// The depth-unit and focal-length reinterpretations (stored poses).
+    pub camera_hypotheses: Vec<units::CameraHypothesisResult>,
+    /// Input depth against ground truth, per frame; `None` without gt/.
+    pub ground_truth_ratio: Option<units::GroundTruthRatio>,
     /// The comparison of `flow/` with the rigid flow; `None` without flow.
     pub flow: Option<FlowReport>,
     /// Empty when all is well.
@@ -259,6 +264,7 @@ pub fn check_sequence_with_progress(
         options,
     };
     let mut errors: Vec<Vec<f32>> = vec![Vec::new(); PoseHypothesis::ALL.len()];
+    let mut camera_errors: Vec<Vec<f32>> = vec![Vec::new(); units::CameraHypothesis::ALL.len()];
     let mut pairs = Vec::new();
     let mut low_overlap_pairs = 0;
     let mut points_considered = 0;
@@ -305,6 +311,31 @@ pub fn check_sequence_with_progress(
             }
             errors[h].append(&mut pair_errors);
         }
+        // Depth units and focal length, with the stored poses.
+        if let (Some(from), Some(to)) = (hypothesis_poses[0][source], hypothesis_poses[0][target]) {
+            let stored_motion = from.relative_to(&to);
+            for (h, hypothesis) in units::CameraHypothesis::ALL.iter().enumerate() {
+                let camera = hypothesis.intrinsics(&intrinsics);
+                let moved = if camera == intrinsics {
+                    None
+                } else {
+                    Some(static_camera_points(
+                        loader.get(source)?,
+                        &camera,
+                        options.max_points_per_pair,
+                    ))
+                };
+                let target_frame = loader.get(target)?;
+                let mut found = relative_errors(
+                    moved.as_deref().unwrap_or(&points),
+                    &hypothesis.motion(&stored_motion),
+                    &camera,
+                    target_frame,
+                    options.interpolation,
+                );
+                camera_errors[h].append(&mut found);
+            }
+        }
         pairs.push(PairResult {
             source,
             target,
@@ -317,6 +348,15 @@ pub fn check_sequence_with_progress(
         .iter()
         .zip(errors.iter_mut())
         .map(|(&hypothesis, e)| HypothesisResult {
+            hypothesis,
+            points_compared: e.len(),
+            median_reprojection_error: median(e),
+        })
+        .collect();
+    let camera_hypotheses: Vec<units::CameraHypothesisResult> = units::CameraHypothesis::ALL
+        .iter()
+        .zip(camera_errors.iter_mut())
+        .map(|(&hypothesis, e)| units::CameraHypothesisResult {
             hypothesis,
             points_compared: e.len(),
             median_reprojection_error: median(e),
@@ -371,6 +411,14 @@ pub fn check_sequence_with_progress(
     if let Some(named) = named_convention(&hypotheses, enough_points, options) {
         warnings.push(named);
         poses_pass = false;
+    } else if let Some(named) = units::named_camera_hypothesis(
+        median_reprojection_error,
+        &camera_hypotheses,
+        enough_points,
+        options,
+    ) {
+        warnings.push(named);
+        poses_pass = false;
     } else {
         let bad = match median_reprojection_error {
             Some(error) => error > max_error,
@@ -396,6 +444,14 @@ pub fn check_sequence_with_progress(
         }
     }
 
+    // Pairs far worse than the others name their frames (a one-frame error in a long sequence
+    // barely moves the median).
+    warnings.extend(outlying_pairs(seq, &pairs, max_error));
+    let ground_truth_ratio = units::ground_truth_ratio(seq)?;
+    if let Some(ratio) = &ground_truth_ratio {
+        warnings.extend(units::ratio_warnings(ratio));
+    }
+
     // Flow is judged against the poses, so only when they pass.
     let flow = flow::compare_flow(seq, &options.flow)?;
     if let (true, Some(warning)) = (
@@ -419,8 +475,44 @@ pub fn check_sequence_with_progress(
         points_compared: stored.points_compared,
         pairs,
         hypotheses,
+        camera_hypotheses,
+        ground_truth_ratio,
         flow,
         warnings,
+    })
+}
+
+/// A warning naming the frame pairs whose error is above `max_error` and over 5× the median of
+/// all pairs, or `None`.
+fn outlying_pairs(seq: &Sequence, pairs: &[PairResult], max_error: f64) -> Option<String> {
+    let mut medians: Vec<f32> = pairs
+        .iter()
+        .filter_map(|p| p.median_reprojection_error.map(|e| e as f32))
+        .collect();
+    let typical = median(&mut medians)?;
+    let outliers: Vec<String> = pairs
+        .iter()
+        .filter(|p| {
+            p.median_reprojection_error
+                .is_some_and(|e| e > max_error && e > 5.0 * typical)
+        })
+        .map(|p| {
+            format!(
+                "{}→{} ({:.1}%)",
+                seq.frame_name(p.source),
+                seq.frame_name(p.target),
+                100.0 * p.median_reprojection_error.unwrap_or(0.0)
+            )
+        })
+        .collect();
+    (!outliers.is_empty()).then(|| {
+        format!(
+            "{} frame pair(s) reproject far worse than the rest (median {:.2}%); check the depth \
+             and poses of these frames: {}",
+            outliers.len(),
+            100.0 * typical,
+            outliers.join(", ")
+        )
     })
 }
 

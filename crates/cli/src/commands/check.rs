@@ -4,6 +4,7 @@ use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use tcod_data::check::units::CameraHypothesis;
 use tcod_data::check::{
     check_sequence_with_progress, CheckOptions, CheckReport, Interpolation, PoseHypothesis,
 };
@@ -39,7 +40,10 @@ const METHOD: &str = "Method: reads SEQ/sequence.json, checks that every frame f
     frame with the poses and reports the median relative depth error |z - d| / d there. Each frame \
     is paired with the farthest later frame (up to --max-gap) that still sees --min-overlap of its \
     points, so a wrong pose convention shows even when the camera moves slowly. The poses are also \
-    tried inverted and in OpenGL axes; a warning names the convention that fits much better. When \
+    tried inverted and in OpenGL axes, the depth as millimetres and centimetres, the focal length \
+    doubled and halved; a warning names the reading that fits much better. Frame pairs far worse \
+    than the rest are named. With gt/, the median ratio of input depth to ground truth is reported \
+    per frame, and frames at another scale are named. When \
     flow/ exists and the poses pass, the stored flow is compared with the rigid flow of the static \
     scene (a backward or mis-scaled flow gets a warning).";
 
@@ -159,6 +163,34 @@ fn print_summary(dir: &std::path::Path, report: &CheckReport) {
         })
         .collect();
     println!("            (poses read {})", others.join(", "));
+    let cameras: Vec<String> = report
+        .camera_hypotheses
+        .iter()
+        .map(|h| {
+            let name = match h.hypothesis {
+                CameraHypothesis::DepthInMillimetres => "depth in mm",
+                CameraHypothesis::DepthInCentimetres => "depth in cm",
+                CameraHypothesis::FocalTwice => "focal ×2",
+                CameraHypothesis::FocalHalf => "focal ×0.5",
+            };
+            format!("{name} {}", percent(h.median_reprojection_error))
+        })
+        .collect();
+    println!("            ({})", cameras.join(", "));
+    if let Some(ratio) = &report.ground_truth_ratio {
+        println!(
+            "depth/gt    median ratio {} over {} frames{}",
+            ratio
+                .median_ratio
+                .map_or("n/a".to_string(), |r| format!("{r:.4}")),
+            ratio.frame_ratios.len(),
+            if ratio.outlier_frames.is_empty() {
+                String::new()
+            } else {
+                format!("; outlying frames: {}", ratio.outlier_frames.join(", "))
+            }
+        );
+    }
     if let Some(flow) = &report.flow {
         let px = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{v:.3} px"));
         println!(
