@@ -88,14 +88,22 @@ fn compare_and_epi_and_errors() {
     assert_eq!(list[0]["name"], "input (depth/)");
     assert_eq!(list[1]["rms"], 0.0);
     assert_eq!(list[1]["change_pct"]["rms"], -100.0);
-    // Three panels of 8 frames × 4 rows, two separators, the room's 96 columns.
+    // Three labelled bands of 8 frames × 4 rows (a 22-px caption above each, 4 px apart and
+    // from the border) under 28-px title lines, the room's 96 columns stretched 3× to 288,
+    // a colour bar to their right.
     let picture = std::fs::read(&epi).unwrap();
     assert_eq!(&picture[1..4], b"PNG");
     let (w, h) = (
         u32::from_be_bytes(picture[16..20].try_into().unwrap()),
         u32::from_be_bytes(picture[20..24].try_into().unwrap()),
     );
-    assert_eq!((w, h), (96, 3 * 32 + 4));
+    let bands = 3 * (22 + 32) + 4 * 4;
+    assert!(h > bands && (h - bands).is_multiple_of(28), "{w}x{h}");
+    assert!(
+        (2..=6).contains(&((h - bands) / 28)),
+        "title lines of {w}x{h}"
+    );
+    assert!(w > 4 + 288 + 4 + 60 && w < 4 + 288 + 4 + 200, "{w}x{h}");
 
     let nowhere = out.path().join("no-such-predictions");
     let output = tcod(&[
