@@ -415,6 +415,7 @@ pub fn check_sequence_with_progress(
         median_reprojection_error,
         &camera_hypotheses,
         enough_points,
+        max_error,
         options,
     ) {
         warnings.push(named);

@@ -95,11 +95,13 @@ pub struct CameraHypothesisResult {
 }
 
 /// The warning naming a camera reinterpretation that reprojects much better than the stored
-/// values (the same rule as for pose conventions).
+/// values (the rule of the pose conventions) and well in itself (below `max_error`: a focal
+/// length off by 1.6 is not "half", and is left to the generic warning).
 pub(crate) fn named_camera_hypothesis(
     stored: Option<f64>,
     results: &[CameraHypothesisResult],
     enough_points: usize,
+    max_error: f64,
     options: &CheckOptions,
 ) -> Option<String> {
     if stored.is_some_and(|e| e <= options.convention_floor) {
@@ -110,7 +112,7 @@ pub(crate) fn named_camera_hypothesis(
         .filter(|h| h.points_compared >= enough_points)
         .filter_map(|h| h.median_reprojection_error.map(|e| (h, e)))
         .min_by(|a, b| a.1.total_cmp(&b.1))?;
-    if stored.is_some_and(|s| error * options.convention_ratio > s) {
+    if stored.is_some_and(|s| error * options.convention_ratio > s) || error > max_error {
         return None;
     }
     let stored_text = stored.map_or("nothing comparable".to_string(), |e| {
