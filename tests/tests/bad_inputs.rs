@@ -384,9 +384,11 @@ fn forward_inputs(path: &Path, height: usize, width: usize, value: f32) {
 
 // ---- the cases ----------------------------------------------------------------------------------
 
-/// Ways to break one file, each with the text the error must hold besides the file's name
-/// (empty: the name is enough).
-fn file_breakers() -> Vec<(&'static str, fn(&Path))> {
+/// One way to break a file: its name and the change.
+type Breaker = (&'static str, fn(&Path));
+
+/// Ways to break one file (the error must name the file).
+fn file_breakers() -> Vec<Breaker> {
     vec![
         ("empty", |p| write(p, b"")),
         ("cut to 10%", |p| truncate(p, 0.1)),
@@ -982,13 +984,7 @@ fn absurd_arguments() {
         ),
     ];
     for (args, culprit) in numeric {
-        cases.push(case(
-            format!("{}", args.join(" ")),
-            &args,
-            1,
-            culprit,
-            |_| {},
-        ));
+        cases.push(case(args.join(" "), &args, 1, culprit, |_| {}));
     }
     // Values clap itself refuses (not numbers, out of range) are usage errors: exit 2.
     let usage: Vec<(Vec<&str>, &str)> = vec![
@@ -1043,13 +1039,7 @@ fn absurd_arguments() {
         ),
     ];
     for (args, culprit) in usage {
-        cases.push(case(
-            format!("{}", args.join(" ")),
-            &args,
-            2,
-            culprit,
-            |_| {},
-        ));
+        cases.push(case(args.join(" "), &args, 2, culprit, |_| {}));
     }
     // Fusion settings files.
     let infer_with_config = [

@@ -133,7 +133,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     progress.finish_and_clear();
     write_rgb8(
-        &out_dir.join("contact_sheet.png"),
+        out_dir.join("contact_sheet.png"),
         &contact_sheet(&sheets, 1),
     )?;
     staged.commit()?;
