@@ -200,7 +200,10 @@ fn step_range(curves: &Curves) -> (f64, f64) {
 }
 
 /// A legend box in the chart's top-right corner: a coloured line and the name of each entry.
-fn legend(image: &mut Image<u8>, top: usize, entries: &[(String, RGBColor, bool)]) {
+/// An entry: its text, the colour of its line (none: a note) and whether the line is dotted.
+type LegendEntry = (String, Option<RGBColor>, bool);
+
+fn legend(image: &mut Image<u8>, top: usize, entries: &[LegendEntry]) {
     let size = 13.0;
     let row = line_height(size) + 4;
     let width = (entries
@@ -224,6 +227,17 @@ fn legend(image: &mut Image<u8>, top: usize, entries: &[(String, RGBColor, bool)
     }
     for (i, (name, colour, dots)) in entries.iter().enumerate() {
         let y = top + 4 + i * row + row / 2;
+        let Some(colour) = colour else {
+            draw_text(
+                image,
+                (left + 6) as i64,
+                (y - row / 2 + 2) as i64,
+                name,
+                [90, 90, 90],
+                size,
+            );
+            continue;
+        };
         for x in left + 6..left + 30 {
             if !dots || (x - left) % 6 < 3 {
                 for dy in 0..2 {
@@ -299,7 +313,10 @@ pub fn render_curves(
             } else {
                 format!("term: {}", series.name)
             };
-            training_legend.push((name, colour, false));
+            training_legend.push((name, Some(colour), false));
+        }
+        if curves.training.len() > 1 {
+            training_legend.push(("(terms before weighting)".into(), None, false));
         }
         if let Some(series) = &curves.validation_loss {
             let colour = RGBColor(0, 0, 0);
@@ -312,7 +329,7 @@ pub fn render_curves(
                         .map(|&p| Circle::new(p, 4, colour.filled())),
                 )
                 .map_err(draw_error)?;
-            training_legend.push(("validation loss".into(), colour, true));
+            training_legend.push(("validation loss".into(), Some(colour), true));
         }
 
         // Validation L1 of each depth.
@@ -354,7 +371,7 @@ pub fn render_curves(
                         .map(|&p| Circle::new(p, 3, colour.filled())),
                 )
                 .map_err(draw_error)?;
-            validation_legend.push((l1_legend(&series.name), colour, false));
+            validation_legend.push((l1_legend(&series.name), Some(colour), false));
         }
         root.present().map_err(draw_error)?;
     }
