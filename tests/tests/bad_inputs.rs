@@ -1466,3 +1466,101 @@ fn wrong_units_intrinsics_and_unscorable_frames_are_named() {
         "one frame of four unscored: {fraction}"
     );
 }
+
+/// Frames as small as one pixel: `check` and `infer` both refuse frames under two pixels a side
+/// (the fusion's minimum) and fuse 3x2 into finite depth; `eval` never panics on them.
+#[test]
+fn tiny_frames_run_or_are_refused_cleanly() {
+    let fixture = fixture();
+    let dir = tempfile::tempdir().unwrap();
+    for (width, height) in [(1usize, 1usize), (3, 2), (1, 17)] {
+        let seq = dir.path().join(format!("seq{width}x{height}"));
+        let k = tcod_geometry::Intrinsics::new(2.0, 2.0, 0.0, 0.0).unwrap();
+        let mut writer =
+            tcod_data::SequenceWriter::create(&seq, width, height, k, tcod_data::DepthFormat::Npy)
+                .unwrap();
+        let depth = tcod_geometry::Image::from_fn(width, height, 1, |_, _, _| 2.0f32);
+        let rgb = tcod_geometry::Image::from_fn(width, height, 3, |x, _, c| (x + c) as f32 / 9.0);
+        for i in 0..3 {
+            let pose = tcod_geometry::Pose::from_row_major(&[
+                1.0,
+                0.0,
+                0.0,
+                0.01 * i as f64,
+                0.0,
+                1.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                1.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                1.0,
+            ])
+            .unwrap();
+            writer
+                .write_frame(tcod_data::FrameData {
+                    name: &format!("{i:06}"),
+                    pose,
+                    rgb: &rgb,
+                    depth: &depth,
+                    gt: Some(&depth),
+                    flow: None,
+                    dynamic: None,
+                })
+                .unwrap();
+        }
+        writer.finish().unwrap();
+        let out = dir.path().join(format!("out{width}x{height}"));
+        let seq_arg = seq.to_str().unwrap();
+        let runs: Vec<Vec<&str>> = vec![
+            vec!["check", seq_arg],
+            vec![
+                "infer",
+                "--input",
+                seq_arg,
+                "--model",
+                fixture.bundle.to_str().unwrap(),
+                "--output",
+                out.to_str().unwrap(),
+                "--save",
+                "npy",
+            ],
+            vec!["eval", "--sequence", seq_arg],
+        ];
+        for args in runs {
+            let (code, stdout, stderr) = tcod_output(&args);
+            assert!(
+                !stderr.contains("panicked") && matches!(code, Some(0) | Some(1) | Some(3)),
+                "{width}x{height} {args:?}: {code:?} {stderr}"
+            );
+            if code == Some(1) {
+                assert!(
+                    stderr.contains(seq_arg),
+                    "{width}x{height} {args:?}: {stderr}"
+                );
+            }
+            // The fusion needs two pixels per side; check and infer agree on it.
+            let fusable = width >= 2 && height >= 2;
+            if args[0] != "eval" {
+                assert_eq!(
+                    code == Some(1),
+                    !fusable,
+                    "{width}x{height} {args:?}: {stderr}"
+                );
+            }
+            if !fusable && code == Some(1) && args[0] != "eval" {
+                assert!(stderr.contains("too small"), "{stderr}");
+            }
+            if args[0] == "infer" && fusable {
+                assert_eq!(code, Some(0), "{width}x{height}: {stderr}{stdout}");
+                let fused = tcod_data::read_depth(out.join("depth/000002.npy")).unwrap();
+                assert_eq!(fused.size(), (width, height));
+                assert!(fused.data().iter().all(|d| d.is_finite()));
+            }
+        }
+    }
+}

@@ -73,6 +73,9 @@ pub struct Args {
     pub interpolation: InterpolationArg,
 }
 
+/// The smallest frame side `tcod infer` fuses (the fuser refuses smaller frames).
+const MIN_FUSED_SIDE: usize = 2;
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(limit) = args.max_error {
         anyhow::ensure!(
@@ -89,6 +92,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.max_pairs >= 1, "--max-pairs must be at least 1");
     let seq = Sequence::open(&args.seq)
         .with_context(|| format!("cannot open sequence {}", args.seq.display()))?;
+    // The online fusion (`tcod infer`) needs two pixels per side; a sequence it cannot fuse is
+    // not valid.
+    anyhow::ensure!(
+        seq.width() >= MIN_FUSED_SIDE && seq.height() >= MIN_FUSED_SIDE,
+        "{}: frames of {}x{} pixels are too small: the fusion needs at least {MIN_FUSED_SIDE} \
+         pixels per side",
+        args.seq.display(),
+        seq.width(),
+        seq.height()
+    );
     let options = CheckOptions {
         max_gap: args.max_gap,
         min_overlap: args.min_overlap,
