@@ -621,6 +621,23 @@ fn wrong_contents() {
             ));
         }
     }
+    // Depth values: NaN, infinity, negative and zero mean "no depth" and fuse fine; a depth of
+    // 3e38 m cannot be fused into finite depth and is refused, naming the frame.
+    for (value, code, culprit) in [
+        (f32::NAN, 0, ""),
+        (f32::INFINITY, 0, ""),
+        (-2.0, 0, ""),
+        (0.0, 0, ""),
+        (3e38, 1, "000002"),
+    ] {
+        cases.push(case(
+            format!("infer: depth frame 2 all {value}"),
+            &infer,
+            code,
+            culprit,
+            move |d| write(&d.depth(2), &f32_frame(value)),
+        ));
+    }
     // An RGB frame that is a JPEG under a .png name is named as what it is.
     cases.push(case(
         "infer: rgb is a grey image of the wrong size",
