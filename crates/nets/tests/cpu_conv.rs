@@ -229,6 +229,20 @@ fn every_instruction_set_gives_the_portable_bits() {
         }
         let got = conv2d_with(isa, &shape, &input, &weight, Some(&bias)).unwrap();
         assert_eq!(got, portable, "{}", isa.name());
+        // One output channel has a tile shape of its own.
+        let single = ConvShape {
+            channels_out: 1,
+            ..shape
+        };
+        let filter = &weight[..19 * 9];
+        let reference = conv2d_with(Isa::Portable, &single, &input, filter, Some(&bias[..1]));
+        let got = conv2d_with(isa, &single, &input, filter, Some(&bias[..1]));
+        assert_eq!(
+            got.unwrap(),
+            reference.unwrap(),
+            "{} single channel",
+            isa.name()
+        );
         compared.push(isa.name());
     }
     eprintln!("compared with portable: {compared:?}");
@@ -325,7 +339,10 @@ fn bilinear_resizes_match_burns_interpolate() {
             let expected = burn_resize(x.clone(), size, align_corners);
             let got = resize_bilinear(x.clone(), size, align_corners);
             let error = relative_error(&values(got), &values(expected));
-            assert!(error <= 1e-6, "{dims:?} → {size:?} align {align_corners}: {error}");
+            assert!(
+                error <= 1e-6,
+                "{dims:?} → {size:?} align {align_corners}: {error}"
+            );
         }
         if h >= 2 && w >= 2 {
             let expected = burn_resize(x.clone(), [h / 2, w / 2], false);

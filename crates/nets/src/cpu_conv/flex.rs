@@ -137,7 +137,10 @@ pub fn try_conv2d(conv: &Conv2d, x: Tensor<4>, reflect: bool) -> Result<Tensor<4
         return Err(x);
     };
     let [out_height, out_width] = shape.output_size();
-    Ok(from_vec(output, [batch, channels_out, out_height, out_width]))
+    Ok(from_vec(
+        output,
+        [batch, channels_out, out_height, out_width],
+    ))
 }
 
 /// A flex tensor of `dims` owning `values` (no copy).
@@ -168,13 +171,19 @@ fn on_planes(
         .as_slice::<f32>()
         .expect("flex_f32 returns contiguous f32 tensors");
     let output = op(values, batch * channels, height, width);
-    Ok(from_vec(output, [batch, channels, out_size[0], out_size[1]]))
+    Ok(from_vec(
+        output,
+        [batch, channels, out_size[0], out_size[1]],
+    ))
 }
 
 /// [`resample::max_pool3_stride2`] on an untracked flex tensor, `Err(x)` for burn otherwise.
 pub fn try_max_pool(x: Tensor<4>) -> Result<Tensor<4>, Tensor<4>> {
     let [_, _, height, width] = x.dims();
-    let size = [resample::pool_size(height.max(1)), resample::pool_size(width.max(1))];
+    let size = [
+        resample::pool_size(height.max(1)),
+        resample::pool_size(width.max(1)),
+    ];
     on_planes(x, size, resample::max_pool3_stride2)
 }
 

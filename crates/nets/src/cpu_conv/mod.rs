@@ -26,6 +26,7 @@ pub mod resample;
 mod stage;
 
 pub use kernel::Isa;
+use kernel::Kernel;
 
 use rayon::prelude::*;
 
@@ -149,21 +150,19 @@ impl ConvShape {
     }
 }
 
-/// Output channels computed together by one micro-kernel call (the packed weights' block).
-pub(crate) const CHANNEL_BLOCK: usize = 4;
-
-/// Weights `[out, in, k, k]` repacked as `[out / 4][in][k][k][4]` (zeros past the last output
-/// channel), so that a micro-kernel reads the four weights of one tap from one place.
-fn pack_weights(shape: &ConvShape, weight: &[f32]) -> Vec<f32> {
+/// Weights `[out, in, k, k]` repacked as `[out / b][in][k][k][b]` for a channel block of `b`
+/// (zeros past the last output channel), so that a micro-kernel reads the `b` weights of one
+/// tap from one place.
+fn pack_weights(shape: &ConvShape, weight: &[f32], block: usize) -> Vec<f32> {
     let taps = shape.kernel * shape.kernel;
     let per_out = shape.channels_in * taps;
-    let blocks = shape.channels_out.div_ceil(CHANNEL_BLOCK);
-    let mut packed = vec![0.0; blocks * per_out * CHANNEL_BLOCK];
+    let blocks = shape.channels_out.div_ceil(block);
+    let mut packed = vec![0.0; blocks * per_out * block];
     for (out, filter) in weight.chunks_exact(per_out).enumerate() {
-        let block = &mut packed[(out / CHANNEL_BLOCK) * per_out * CHANNEL_BLOCK..];
-        let lane = out % CHANNEL_BLOCK;
+        let packed_block = &mut packed[(out / block) * per_out * block..];
+        let lane = out % block;
         for (index, &value) in filter.iter().enumerate() {
-            block[index * CHANNEL_BLOCK + lane] = value;
+            packed_block[index * block + lane] = value;
         }
     }
     packed
@@ -181,7 +180,7 @@ struct Split {
 }
 
 impl Split {
-    fn new(shape: &ConvShape, tile_len: usize) -> Self {
+    fn new(shape: &ConvShape, tile_len: usize, channel_block: usize) -> Self {
         // A band long enough that the tile past its end wastes little (≤ 1/8)…
         const MIN_TILES: usize = 8;
         // …and enough tasks to keep a few threads busy on small images.
@@ -193,10 +192,10 @@ impl Split {
             .clamp(1, out_height);
         let bands = out_height.div_ceil(rows);
         let rows = out_height.div_ceil(bands);
-        let blocks = shape.channels_out.div_ceil(CHANNEL_BLOCK);
+        let blocks = shape.channels_out.div_ceil(channel_block);
         let groups = MIN_TASKS
             .div_ceil(shape.batch * bands)
-            .clamp(1, blocks.div_ceil(4).max(1));
+            .clamp(1, (blocks * channel_block).div_ceil(16).max(1));
         let blocks_per_group = blocks.div_ceil(groups);
         Self {
             rows,
@@ -233,16 +232,18 @@ pub fn conv2d_with(
     } else {
         Isa::detect()
     };
-    let packed = pack_weights(shape, weight);
-    let blocks = shape.channels_out.div_ceil(CHANNEL_BLOCK);
-    let mut bias_padded = vec![0.0; blocks * CHANNEL_BLOCK];
+    let kernel = Kernel::new(isa, shape.channels_out);
+    let channel_block = kernel.block;
+    let packed = pack_weights(shape, weight, channel_block);
+    let blocks = shape.channels_out.div_ceil(channel_block);
+    let mut bias_padded = vec![0.0; blocks * channel_block];
     if let Some(bias) = bias {
         bias_padded[..shape.channels_out].copy_from_slice(bias);
     }
     let [out_height, out_width] = shape.output_size();
     let (_, _, output_len) = shape.lengths();
     let mut output = vec![0.0f32; output_len];
-    let split = Split::new(shape, isa.tile_len());
+    let split = Split::new(shape, kernel.tile_len, channel_block);
     let image_in = shape.channels_in * shape.height * shape.width;
     let image_out = shape.channels_out * out_height * out_width;
     let output_base = SharedOutput(output.as_mut_ptr());
@@ -261,8 +262,8 @@ pub fn conv2d_with(
             let first_block = group * split.blocks_per_group;
             let blocks = first_block..(first_block + split.blocks_per_group).min(blocks);
             let input = &input[image * image_in..(image + 1) * image_in];
-            scratch.stage(shape, input, band, isa.tile_len());
-            scratch.compute(shape, band, blocks.clone(), &packed, &bias_padded, isa);
+            scratch.stage(shape, input, band, kernel.tile_len);
+            scratch.compute(shape, band, blocks.clone(), &packed, &bias_padded, kernel);
             // SAFETY: this task writes rows `band` of the channel planes of `blocks` of image
             // `image` and nothing else; tasks cover disjoint (image, band, group) triples, so
             // no two touch the same element, and `output` outlives the parallel loop.

@@ -19,7 +19,11 @@ pub fn pool_size(size: usize) -> usize {
 /// Max-pool kernel 3, stride 2, padding 1 (padding never wins) of `planes` planes of
 /// `height × width`; returns `planes` planes of `pool_size(height) × pool_size(width)`.
 pub fn max_pool3_stride2(input: &[f32], planes: usize, height: usize, width: usize) -> Vec<f32> {
-    assert_eq!(input.len(), planes * height * width, "max-pool input length");
+    assert_eq!(
+        input.len(),
+        planes * height * width,
+        "max-pool input length"
+    );
     assert!(height > 0 && width > 0, "max-pool of an empty plane");
     let (out_height, out_width) = (pool_size(height), pool_size(width));
     let mut output = vec![0.0f32; planes * out_height * out_width];
@@ -139,7 +143,8 @@ pub fn resize_bilinear(
                     .zip(plane.chunks_exact(width))
                 {
                     for (o, tap) in wide_row.iter_mut().zip(&columns) {
-                        *o = row[tap.first] * tap.first_weight + row[tap.second] * tap.second_weight;
+                        *o =
+                            row[tap.first] * tap.first_weight + row[tap.second] * tap.second_weight;
                     }
                 }
                 for (out_row, tap) in out.chunks_exact_mut(out_width).zip(&rows) {

@@ -3,8 +3,8 @@
 
 use std::ops::Range;
 
-use super::kernel::{run_tile, Tile};
-use super::{ConvShape, Isa, Padding, CHANNEL_BLOCK};
+use super::kernel::{Kernel, Tile};
+use super::{ConvShape, Padding};
 
 /// Output rows `first_row .. first_row + rows` of one image.
 #[derive(Debug, Clone, Copy)]
@@ -22,6 +22,8 @@ pub(super) struct Scratch {
     /// `[out rounded up to the block][tiles · tile_len]`: flat outputs, garbage columns too.
     output: Vec<f32>,
     output_stride: usize,
+    /// Output channels per block of the last `compute`.
+    channel_block: usize,
 }
 
 /// How the borders are filled for one image.
@@ -108,21 +110,23 @@ impl Scratch {
         blocks: Range<usize>,
         packed: &[f32],
         bias: &[f32],
-        isa: Isa,
+        kernel: Kernel,
     ) {
         let padded_width = shape.width + 2 * shape.padding.pixels();
-        let tile_len = isa.tile_len();
+        let tile_len = kernel.tile_len;
         let flat = band.rows * padded_width;
         let tiles = flat.div_ceil(tile_len);
         let output_stride = tiles * tile_len;
         self.output_stride = output_stride;
-        let needed = blocks.len() * CHANNEL_BLOCK * output_stride;
+        let channel_block = kernel.block;
+        self.channel_block = channel_block;
+        let needed = blocks.len() * channel_block * output_stride;
         if self.output.len() < needed {
             self.output.resize(needed, 0.0);
         }
-        let block_weights = shape.channels_in * shape.kernel * shape.kernel * CHANNEL_BLOCK;
+        let block_weights = shape.channels_in * shape.kernel * shape.kernel * channel_block;
         assert!(
-            packed.len() >= blocks.end * block_weights && bias.len() >= blocks.end * CHANNEL_BLOCK
+            packed.len() >= blocks.end * block_weights && bias.len() >= blocks.end * channel_block
         );
         assert!(self.input.len() >= shape.channels_in * self.channel_stride);
         for (local, block) in blocks.enumerate() {
@@ -138,16 +142,16 @@ impl Scratch {
                     channels_in: shape.channels_in,
                     kernel: shape.kernel,
                     weights: unsafe { packed.as_ptr().add(block * block_weights) },
-                    bias: unsafe { bias.as_ptr().add(block * CHANNEL_BLOCK) },
+                    bias: unsafe { bias.as_ptr().add(block * channel_block) },
                     output: unsafe {
                         self.output
                             .as_mut_ptr()
-                            .add(local * CHANNEL_BLOCK * output_stride + start)
+                            .add(local * channel_block * output_stride + start)
                     },
                     output_stride,
                 };
-                // SAFETY: `isa` was checked available by the caller; bounds as argued above.
-                unsafe { run_tile(isa, &tile) };
+                // SAFETY: the ISA was checked available by the caller; bounds as above.
+                unsafe { kernel.run_tile(&tile) };
             }
         }
     }
@@ -167,8 +171,8 @@ impl Scratch {
     ) {
         let padded_width = shape.width + 2 * shape.padding.pixels();
         let [out_height, out_width] = shape.output_size();
-        let channels =
-            blocks.start * CHANNEL_BLOCK..(blocks.end * CHANNEL_BLOCK).min(shape.channels_out);
+        let channels = blocks.start * self.channel_block
+            ..(blocks.end * self.channel_block).min(shape.channels_out);
         for (local, channel) in channels.enumerate() {
             let flat = &self.output[local * self.output_stride..];
             for r in 0..band.rows {
