@@ -36,6 +36,9 @@ pub fn is_enabled() -> bool {
                 )
             });
             STATE.store(if off { 2 } else { 1 }, Ordering::Relaxed);
+            if !off {
+                super::allocator::retain_freed_memory();
+            }
             !off
         }
     }
@@ -43,6 +46,9 @@ pub fn is_enabled() -> bool {
 
 /// Turns the kernel on or off for the whole process (benchmarks, tests of the burn path).
 pub fn set_enabled(enabled: bool) {
+    if enabled {
+        super::allocator::retain_freed_memory();
+    }
     STATE.store(if enabled { 1 } else { 2 }, Ordering::Relaxed);
 }
 

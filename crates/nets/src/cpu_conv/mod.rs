@@ -19,6 +19,7 @@
 //! [`flex`] is the seam to burn: it reads a flex tensor's storage in place and wraps the result
 //! without a copy; tensors on other backends or under autodiff are left to burn.
 
+pub mod allocator;
 pub mod flex;
 mod kernel;
 pub mod profile;
