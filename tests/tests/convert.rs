@@ -86,6 +86,22 @@ fn the_scannet_sample_converts_to_a_sequence_that_passes_the_check() {
     );
     assert!(error < 0.01, "{error}");
     assert_eq!(report["warnings"].as_array().unwrap().len(), 0, "{report}");
+
+    // The written sequence is an output like any other: not replaced without --force.
+    let before = std::fs::read(out.join("sequence.json")).unwrap();
+    let again = tcod(&[
+        "convert",
+        "--from",
+        "scannet",
+        "--input",
+        sample.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&again.stderr);
+    assert_eq!(again.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("--force"), "{stderr}");
+    assert_eq!(std::fs::read(out.join("sequence.json")).unwrap(), before);
 }
 
 #[test]
@@ -110,6 +126,24 @@ fn missing_folders_and_missing_estimates_are_errors_naming_them() {
         "{stderr}"
     );
     assert!(!out.join("sequence.json").exists());
+
+    let inside = empty.join("converted");
+    let output = tcod(&[
+        "convert",
+        "--from",
+        "scannet",
+        "--input",
+        empty.to_str().unwrap(),
+        "--out",
+        inside.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("--out") && stderr.contains("inside the input --input"),
+        "{stderr}"
+    );
+    assert!(!inside.exists(), "nothing is written into an input");
 
     let output = tcod(&[
         "convert",

@@ -2,6 +2,8 @@
 //! → a native sequence, then the reprojection check of `tcod check` on the result.
 
 use anyhow::{bail, Context};
+
+use crate::commands::output::{refuse_aliasing, StagedOutput};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -15,7 +17,7 @@ use tcod_data::datasets::scannet::{ScanNet, ScanNetOptions};
 use tcod_data::datasets::sintel::{Camera, Pass, Sintel};
 use tcod_data::datasets::write::write_native;
 use tcod_data::datasets::DatasetSequence;
-use tcod_data::DepthFormat;
+use tcod_data::{DepthFormat, Sequence};
 
 /// Exit status when the conversion is written but the check warns (as `tcod check`'s).
 const EXIT_CHECK_WARNINGS: u8 = 3;
@@ -161,9 +163,13 @@ pub struct Args {
     /// Encoding of the written depth/ and gt/.
     #[arg(long, value_enum, default_value_t = DepthFormatArg::Npy)]
     pub depth_format: DepthFormatArg,
-    /// The native sequence folder to write (must not exist or be empty).
+    /// The native sequence folder to write. An existing, non-empty folder is refused unless
+    /// --force; it is written beside and moved into place only when complete.
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace an existing --out folder.
+    #[arg(long)]
+    pub force: bool,
 }
 
 fn parse_size(text: &str) -> Result<(usize, usize), String> {
@@ -252,6 +258,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if args.size.is_some() && args.from != Dataset::Scannet {
         bail!("--size applies to --from scannet only");
     }
+    let mut inputs: Vec<(&str, &std::path::Path)> = vec![("--input", args.input.as_path())];
+    if let Some(dir) = &args.estimated {
+        inputs.push(("--estimated", dir.as_path()));
+    }
+    if let Some(dir) = &args.images {
+        inputs.push(("--images", dir.as_path()));
+    }
+    refuse_aliasing(&args.out, "--out", &inputs)?;
     let reader = open_reader(&args).with_context(|| {
         format!(
             "cannot read {:?} data in {}",
@@ -293,15 +307,19 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         ProgressStyle::with_template("{msg} {bar:30} {pos}/{len} frames ({eta})")
             .expect("the progress template is valid"),
     );
-    let sequence = write_native(
+    let staged = StagedOutput::begin(&args.out, "--out", args.force)?;
+    write_native(
         reader.as_ref(),
         &estimated,
-        &args.out,
+        staged.dir(),
         depth_format,
         &progress,
     )
     .with_context(|| format!("cannot write {}", args.out.display()))?;
     progress.finish_and_clear();
+    staged.commit()?;
+    let sequence = Sequence::open(&args.out)
+        .with_context(|| format!("cannot reopen the written {}", args.out.display()))?;
     println!(
         "wrote       {} ({} frames of {}x{})",
         args.out.display(),
