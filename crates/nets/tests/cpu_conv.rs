@@ -87,7 +87,8 @@ fn every_network_convolution_matches_burn_on_flex() {
     assert!(shapes.len() >= 20, "{shapes:?}");
     assert!(shapes.iter().any(|s| s.2 == 5) && shapes.iter().any(|s| s.2 == 1));
     // Odd sizes, a batch of 4, and one-pixel sides (reflection becomes repetition).
-    let sizes = [(1, 13, 11), (4, 6, 9), (1, 1, 7), (2, 5, 1), (1, 16, 16)];
+    // Widths past one tile (48 or 128 positions) store most tiles straight to the output.
+    let sizes = [(1, 13, 11), (4, 6, 9), (1, 1, 7), (2, 5, 1), (1, 16, 16), (2, 3, 130)];
     let mut worst = 0.0f32;
     for &(channels_in, channels_out, kernel, reflect) in &shapes {
         let conv = layer(channels_in, channels_out, kernel, reflect);
@@ -178,12 +179,12 @@ fn large_case() -> (ConvShape, Vec<f32>, Vec<f32>, Vec<f32>) {
         batch: 2,
         channels_in: 19,
         height: 37,
-        width: 45,
+        width: 103,
         channels_out: 10,
         kernel: 3,
         padding: Padding::Reflect1,
     };
-    let input = values(random([2, 19, 37, 45], &device));
+    let input = values(random([2, 19, 37, 103], &device));
     let weight = values(random([10, 19, 3, 3], &device));
     let bias = values(random([1, 1, 1, 10], &device));
     (shape, input, weight, bias)

@@ -184,12 +184,17 @@ impl Split {
     fn new(shape: &ConvShape, tile_len: usize, channel_block: usize) -> Self {
         // A band long enough that the tile past its end wastes little (≤ 1/8)…
         const MIN_TILES: usize = 8;
+        // …and that staging the `k − 1` rows it shares with the next is a small overhead,
+        // while its staged input stays within a core's L2…
+        const STAGED_BYTES: usize = 1 << 20;
         // …and enough tasks to keep a few threads busy on small images.
         const MIN_TASKS: usize = 8;
         let [out_height, _] = shape.output_size();
         let (_, padded_width) = shape.padded();
+        let row_bytes = shape.channels_in * padded_width * std::mem::size_of::<f32>();
         let rows = (MIN_TILES * tile_len)
             .div_ceil(padded_width)
+            .max((STAGED_BYTES / row_bytes).saturating_sub(shape.kernel - 1))
             .clamp(1, out_height);
         let bands = out_height.div_ceil(rows);
         let rows = out_height.div_ceil(bands);
@@ -243,7 +248,8 @@ pub fn conv2d_with(
     }
     let [out_height, out_width] = shape.output_size();
     let (_, _, output_len) = shape.lengths();
-    let mut output = vec![0.0f32; output_len];
+    // Every element is written by exactly one task below (no zero fill needed).
+    let mut output: Vec<f32> = Vec::with_capacity(output_len);
     let split = Split::new(shape, kernel.tile_len, channel_block);
     let image_in = shape.channels_in * shape.height * shape.width;
     let image_out = shape.channels_out * out_height * out_width;
@@ -264,19 +270,23 @@ pub fn conv2d_with(
             let blocks = first_block..(first_block + split.blocks_per_group).min(blocks);
             let input = &input[image * image_in..(image + 1) * image_in];
             scratch.stage(shape, input, band, kernel.tile_len);
-            scratch.compute(shape, band, blocks.clone(), &packed, &bias_padded, kernel);
             // SAFETY: this task writes rows `band` of the channel planes of `blocks` of image
             // `image` and nothing else; tasks cover disjoint (image, band, group) triples, so
             // no two touch the same element, and `output` outlives the parallel loop.
             unsafe {
-                scratch.write_out(
+                scratch.compute(
                     shape,
                     band,
                     blocks,
+                    (&packed, &bias_padded),
+                    kernel,
                     output_base.get().add(image * image_out),
                 )
             };
         });
+    // SAFETY: the tasks cover every (image, band, group), and each writes every output row of
+    // its band for every channel of its group: all `output_len` values are initialised.
+    unsafe { output.set_len(output_len) };
     Ok(output)
 }
 

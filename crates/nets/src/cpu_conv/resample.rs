@@ -123,12 +123,14 @@ pub fn resize_bilinear(
     let [out_height, out_width] = size;
     let rows = taps(height, out_height, align_corners);
     let columns = taps(width, out_width, align_corners);
-    let mut output = vec![0.0f32; planes * out_height * out_width];
-    if output.is_empty() {
-        return output;
+    let len = planes * out_height * out_width;
+    if len == 0 {
+        return Vec::new();
     }
+    // Every value is written below (no zero fill needed).
+    let mut output: Vec<f32> = Vec::with_capacity(len);
     let per_task = (MIN_TASK_VALUES / (out_height * out_width)).max(1);
-    output
+    output.spare_capacity_mut()[..len]
         .par_chunks_mut(per_task * out_height * out_width)
         .zip(input.par_chunks(per_task * height * width))
         .for_each(|(out_planes, in_planes)| {
@@ -151,11 +153,13 @@ pub fn resize_bilinear(
                     let first = &wide[tap.first * out_width..(tap.first + 1) * out_width];
                     let second = &wide[tap.second * out_width..(tap.second + 1) * out_width];
                     for ((o, &a), &b) in out_row.iter_mut().zip(first).zip(second) {
-                        *o = a * tap.first_weight + b * tap.second_weight;
+                        o.write(a * tap.first_weight + b * tap.second_weight);
                     }
                 }
             }
         });
+    // SAFETY: the chunks cover the `len` values and every one was written.
+    unsafe { output.set_len(len) };
     output
 }
 

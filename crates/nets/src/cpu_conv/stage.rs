@@ -19,11 +19,8 @@ pub(super) struct Scratch {
     /// `[in][staged rows · padded width + slack]`.
     input: Vec<f32>,
     channel_stride: usize,
-    /// `[out rounded up to the block][tiles · tile_len]`: flat outputs, garbage columns too.
-    output: Vec<f32>,
-    output_stride: usize,
-    /// Output channels per block of the last `compute`.
-    channel_block: usize,
+    /// `[block][tile_len]`: a tile whose outputs do not all go straight to the output.
+    tile: Vec<f32>,
 }
 
 /// How the borders are filled for one image.
@@ -102,38 +99,49 @@ impl Scratch {
         }
     }
 
-    /// Runs every tile of the band for the output channel blocks `blocks`.
-    pub(super) fn compute(
+    /// Runs every tile of the band for the output channel blocks `blocks` and writes the
+    /// results into `output`, the image's `[out][height'][width']`. A tile of full channels
+    /// that lies within one row's valid columns is stored there directly; the others (the
+    /// tiles across a row end, the block past the last channel) go through a small buffer
+    /// and only their valid values are copied.
+    ///
+    /// # Safety
+    /// `output` must point at the image's output, and no other thread may access rows `band`
+    /// of the channel planes of `blocks` meanwhile.
+    pub(super) unsafe fn compute(
         &mut self,
         shape: &ConvShape,
         band: Band,
         blocks: Range<usize>,
-        packed: &[f32],
-        bias: &[f32],
+        (packed, bias): (&[f32], &[f32]),
         kernel: Kernel,
+        output: *mut f32,
     ) {
         let padded_width = shape.width + 2 * shape.padding.pixels();
+        let [out_height, out_width] = shape.output_size();
+        let plane = out_height * out_width;
         let tile_len = kernel.tile_len;
         let flat = band.rows * padded_width;
-        let tiles = flat.div_ceil(tile_len);
-        let output_stride = tiles * tile_len;
-        self.output_stride = output_stride;
-        let channel_block = kernel.block;
-        self.channel_block = channel_block;
-        let needed = blocks.len() * channel_block * output_stride;
-        if self.output.len() < needed {
-            self.output.resize(needed, 0.0);
-        }
-        let block_weights = shape.channels_in * shape.kernel * shape.kernel * channel_block;
-        assert!(
-            packed.len() >= blocks.end * block_weights && bias.len() >= blocks.end * channel_block
-        );
+        let block = kernel.block;
+        self.tile.resize(block * tile_len, 0.0);
+        let block_weights = shape.channels_in * shape.kernel * shape.kernel * block;
+        assert!(packed.len() >= blocks.end * block_weights && bias.len() >= blocks.end * block);
         assert!(self.input.len() >= shape.channels_in * self.channel_stride);
-        for (local, block) in blocks.enumerate() {
-            for t in 0..tiles {
-                let start = t * tile_len;
+        for block_index in blocks {
+            let first_channel = block_index * block;
+            let channels = block.min(shape.channels_out - first_channel);
+            for start in (0..flat).step_by(tile_len) {
+                let (row, column) = (start / padded_width, start % padded_width);
+                let direct = channels == block && column + tile_len <= out_width;
+                let (destination, output_stride) = if direct {
+                    let offset = first_channel * plane + (band.first_row + row) * out_width;
+                    // SAFETY: rows of this band, channels of this block, in the image's output.
+                    (unsafe { output.add(offset + column) }, plane)
+                } else {
+                    (self.tile.as_mut_ptr(), tile_len)
+                };
                 let tile = Tile {
-                    // SAFETY (all four): within the buffers sized above; `stage` left
+                    // SAFETY (all three): within the buffers checked above; `stage` left
                     // `tile_len + kernel` values of slack after each staged channel, which
                     // covers the taps of the last tile.
                     input: unsafe { self.input.as_ptr().add(start) },
@@ -141,48 +149,61 @@ impl Scratch {
                     row_stride: padded_width,
                     channels_in: shape.channels_in,
                     kernel: shape.kernel,
-                    weights: unsafe { packed.as_ptr().add(block * block_weights) },
-                    bias: unsafe { bias.as_ptr().add(block * channel_block) },
-                    output: unsafe {
-                        self.output
-                            .as_mut_ptr()
-                            .add(local * channel_block * output_stride + start)
-                    },
+                    weights: unsafe { packed.as_ptr().add(block_index * block_weights) },
+                    bias: unsafe { bias.as_ptr().add(first_channel) },
+                    output: destination,
                     output_stride,
                 };
-                // SAFETY: the ISA was checked available by the caller; bounds as above.
+                // SAFETY: the ISA was checked available by the caller; a direct tile writes
+                // `block` channels × `tile_len` values of one row's valid columns, the others
+                // the tile buffer.
                 unsafe { kernel.run_tile(&tile) };
+                if !direct {
+                    // SAFETY: as for `compute`.
+                    unsafe {
+                        self.scatter(
+                            start..(start + tile_len).min(flat),
+                            channels,
+                            [padded_width, out_width, plane, tile_len],
+                            output.add(first_channel * plane + band.first_row * out_width),
+                        )
+                    };
+                }
             }
         }
     }
 
-    /// Copies the band's valid columns of the channels of `blocks` into `output`, the image's
-    /// `[out][height'][width']`.
+    /// Copies the valid columns of the tile buffer (flat positions `positions`, the first
+    /// `channels` channels, `tile_len` apart) to `output`, the band's first row of its first
+    /// channel in planes of `plane` values and rows of `out_width`.
     ///
     /// # Safety
-    /// `output` must point at the image's output, and no other thread may access rows `band`
-    /// of its channel planes meanwhile.
-    pub(super) unsafe fn write_out(
+    /// As for [`compute`](Self::compute).
+    unsafe fn scatter(
         &self,
-        shape: &ConvShape,
-        band: Band,
-        blocks: Range<usize>,
+        positions: Range<usize>,
+        channels: usize,
+        [padded_width, out_width, plane, tile_len]: [usize; 4],
         output: *mut f32,
     ) {
-        let padded_width = shape.width + 2 * shape.padding.pixels();
-        let [out_height, out_width] = shape.output_size();
-        let channels = blocks.start * self.channel_block
-            ..(blocks.end * self.channel_block).min(shape.channels_out);
-        for (local, channel) in channels.enumerate() {
-            let flat = &self.output[local * self.output_stride..];
-            for r in 0..band.rows {
-                let src = &flat[r * padded_width..r * padded_width + out_width];
-                let offset = (channel * out_height + band.first_row + r) * out_width;
-                // SAFETY: in the image's output by the caller's contract; rows of this band.
+        let start = positions.start;
+        let mut position = start;
+        while position < positions.end {
+            let (row, column) = (position / padded_width, position % padded_width);
+            let run_end = (position - column + padded_width).min(positions.end);
+            let valid = out_width.saturating_sub(column).min(run_end - position);
+            for channel in 0..channels {
+                let src = &self.tile[channel * tile_len + (position - start)..][..valid];
+                // SAFETY: row `row` of the band, valid columns, a channel of this block.
                 unsafe {
-                    std::ptr::copy_nonoverlapping(src.as_ptr(), output.add(offset), out_width)
+                    std::ptr::copy_nonoverlapping(
+                        src.as_ptr(),
+                        output.add(channel * plane + row * out_width + column),
+                        valid,
+                    )
                 };
             }
+            position = run_end;
         }
     }
 }
