@@ -503,7 +503,7 @@ fn wrong_contents() {
         (
             "width 10^12",
             |v| v["width"] = 1_000_000_000_000u64.into(),
-            "000000.png",
+            "1000000000000x24",
         ),
         (
             "negative height",
@@ -539,6 +539,16 @@ fn wrong_contents() {
             "fx negative",
             |v| v["intrinsics"]["fx"] = (-100.0).into(),
             "sequence.json",
+        ),
+        (
+            "fx of 1e308",
+            |v| v["intrinsics"]["fx"] = 1e308.into(),
+            "field of view",
+        ),
+        (
+            "principal point far outside",
+            |v| v["intrinsics"]["cx"] = 1e6.into(),
+            "principal point",
         ),
         (
             "wrong format",

@@ -404,9 +404,8 @@ pub fn check_sequence_with_progress(
             names.join(", ")
         ));
     }
-    let max_error = options
-        .max_error
-        .unwrap_or(if seq.has_gt() { 0.02 } else { 0.05 });
+    let default_max_error = if seq.has_gt() { 0.02 } else { 0.05 };
+    let max_error = options.max_error.unwrap_or(default_max_error);
     let mut poses_pass = true;
     if let Some(named) = named_convention(&hypotheses, enough_points, options) {
         warnings.push(named);
@@ -415,7 +414,9 @@ pub fn check_sequence_with_progress(
         median_reprojection_error,
         &camera_hypotheses,
         enough_points,
-        max_error,
+        // A reinterpretation is named only when it is good by the default standard: a laxer
+        // --max-error accepts the stored values, it does not make a poor alternative plausible.
+        max_error.min(default_max_error),
         options,
     ) {
         warnings.push(named);

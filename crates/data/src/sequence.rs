@@ -81,8 +81,17 @@ impl SequenceMeta {
                 format!("image size {}x{} is empty", self.width, self.height),
             ));
         }
+        if self.width > MAX_IMAGE_SIDE || self.height > MAX_IMAGE_SIDE {
+            return Err(DataError::invalid(
+                path,
+                format!(
+                    "image size {}x{} exceeds {MAX_IMAGE_SIDE} pixels a side",
+                    self.width, self.height
+                ),
+            ));
+        }
         self.intrinsics
-            .validate()
+            .validate_for_image(self.width, self.height)
             .map_err(|e| DataError::invalid(path, e.to_string()))?;
         if self.frames.is_empty() {
             return Err(DataError::invalid(path, "the sequence has no frames"));
@@ -143,6 +152,9 @@ pub fn check_frame_name(name: &str) -> Result<(), &'static str> {
     }
     Ok(())
 }
+
+/// The largest image side a sequence may declare (the frame readers refuse larger files too).
+pub const MAX_IMAGE_SIDE: usize = 65_536;
 
 /// An opened native sequence; frames load on demand.
 #[derive(Clone, Debug)]
@@ -500,7 +512,7 @@ impl SequenceWriter {
             ));
         }
         intrinsics
-            .validate()
+            .validate_for_image(width, height)
             .map_err(|e| DataError::invalid(&dir, e.to_string()))?;
         if dir.exists() {
             let mut entries = std::fs::read_dir(&dir).map_err(|e| DataError::io(&dir, e))?;

@@ -370,10 +370,8 @@ fn wrong_intrinsics_give_the_generic_warning() {
         max_error: Some(0.5),
         ..CheckOptions::default()
     };
-    assert!(check_sequence(&Sequence::open(seq.dir()).unwrap(), &lax)
-        .unwrap()
-        .warnings
-        .is_empty());
+    let lax_report = check_sequence(&Sequence::open(seq.dir()).unwrap(), &lax).unwrap();
+    assert!(lax_report.warnings.is_empty(), "{:?}", lax_report.warnings);
 }
 
 /// An object that stays in view (the camera follows it) and covers 5/8 of every frame.

@@ -291,7 +291,7 @@ fn check_inputs(
         )));
     }
     intrinsics
-        .validate()
+        .validate_for_image(depth.width(), depth.height())
         .map_err(|error| FusionError::Input(error.to_string()))
 }
 

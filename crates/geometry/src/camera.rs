@@ -26,6 +26,18 @@ pub struct Intrinsics {
 pub enum CameraError {
     #[error("intrinsics must be finite with positive focal lengths, got fx={fx} fy={fy} cx={cx} cy={cy}")]
     BadIntrinsics { fx: f64, fy: f64, cx: f64, cy: f64 },
+    #[error(
+        "intrinsics fx={fx} fy={fy} cx={cx} cy={cy} do not fit a {width}x{height} image: {reason}"
+    )]
+    ImplausibleIntrinsics {
+        fx: f64,
+        fy: f64,
+        cx: f64,
+        cy: f64,
+        width: usize,
+        height: usize,
+        reason: &'static str,
+    },
     #[error("pose has a non-finite entry")]
     NonFinitePose,
     #[error("pose is not invertible")]
@@ -51,6 +63,38 @@ impl Intrinsics {
             return Err(CameraError::BadIntrinsics { fx, fy, cx, cy });
         }
         Ok(())
+    }
+
+    /// [`Intrinsics::validate`], and a camera that could have taken a `width`×`height` image:
+    /// a field of view between about 0.1° and 179° on each axis (focal between W/230 and 600·W)
+    /// and the principal point within one image size of the image. Anything else is a unit or
+    /// field mix-up (e.g. focal in millimetres, or 1e308), whose projections would be silently
+    /// meaningless.
+    pub fn validate_for_image(&self, width: usize, height: usize) -> Result<(), CameraError> {
+        self.validate()?;
+        let Self { fx, fy, cx, cy } = *self;
+        let (w, h) = (width.max(1) as f64, height.max(1) as f64);
+        let reason = if !(w / 230.0..=600.0 * w).contains(&fx) {
+            Some("fx gives a field of view outside 0.1°–179°")
+        } else if !(h / 230.0..=600.0 * h).contains(&fy) {
+            Some("fy gives a field of view outside 0.1°–179°")
+        } else if !(-w..=2.0 * w).contains(&cx) || !(-h..=2.0 * h).contains(&cy) {
+            Some("the principal point lies more than one image size outside the image")
+        } else {
+            None
+        };
+        match reason {
+            Some(reason) => Err(CameraError::ImplausibleIntrinsics {
+                fx,
+                fy,
+                cx,
+                cy,
+                width,
+                height,
+                reason,
+            }),
+            None => Ok(()),
+        }
     }
 
     /// The same camera seen at another resolution. Pixel centres sit at integers, so the
@@ -302,6 +346,34 @@ pub fn pose_to_opengl_camera_to_world(pose: &Pose) -> Matrix4<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn intrinsics_that_no_camera_of_the_image_size_has_are_refused() {
+        let ok = Intrinsics {
+            fx: 525.0,
+            fy: 525.0,
+            cx: 319.5,
+            cy: 239.5,
+        };
+        assert_eq!(ok.validate_for_image(640, 480), Ok(()));
+        for (bad, what) in [
+            (Intrinsics { fx: 1e308, ..ok }, "fx"),
+            (Intrinsics { fy: 1.0, ..ok }, "fy"),
+            (Intrinsics { cx: 5000.0, ..ok }, "principal point"),
+            (Intrinsics { cy: -600.0, ..ok }, "principal point"),
+        ] {
+            let error = bad.validate_for_image(640, 480).unwrap_err().to_string();
+            assert!(error.contains(what) && error.contains("640x480"), "{error}");
+        }
+        // A tiny image keeps a proportionate camera.
+        let tiny = Intrinsics {
+            fx: 2.0,
+            fy: 2.0,
+            cx: 0.5,
+            cy: 0.5,
+        };
+        assert_eq!(tiny.validate_for_image(2, 2), Ok(()));
+    }
 
     fn some_pose() -> Pose {
         let rotation = nalgebra::Rotation3::from_euler_angles(0.1, -0.3, 0.7).into_inner();
