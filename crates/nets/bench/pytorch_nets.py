@@ -18,6 +18,10 @@ import argparse
 import statistics
 import sys
 import time
+import warnings
+
+# Without NumPy installed PyTorch warns on import; nothing here needs it.
+warnings.filterwarnings("ignore", message="Failed to initialize NumPy")
 
 try:
     import torch
@@ -158,13 +162,15 @@ def build(net):
 
 
 def time_runs(repeats, run):
+    """Median and fastest wall time, and median CPU time of all threads, in ms."""
     run()  # warm-up: oneDNN primitive creation, first-touch allocations
-    times = []
+    times, cpu_times = [], []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         run()
         times.append((time.perf_counter() - start) * 1e3)
-    return statistics.median(times), min(times)
+        cpu_times.append((time.process_time() - cpu_start) * 1e3)
+    return statistics.median(times), min(times), statistics.median(cpu_times)
 
 
 def parse_size(text):
@@ -188,7 +194,7 @@ def main():
     nets = [args.net] if args.net else ["temporal", "spatial"]
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
           f"{'Adam step' if args.train else 'forward'} at batch {batch}, {height}x{width}")
-    print(f"{'net':<9} {'device':<8} {'size':>9} {'median ms':>10} {'min ms':>9}")
+    print(f"{'net':<9} {'device':<8} {'size':>9} {'median ms':>10} {'min ms':>9} {'cpu ms':>9}")
     for net in nets:
         model = build(net)
         xs = inputs(net, batch, height, width)
@@ -204,7 +210,7 @@ def main():
                 optimiser.step()
                 loss.item()
 
-            median, fastest = time_runs(args.repeats, step)
+            median, fastest, cpu = time_runs(args.repeats, step)
         else:
             model.eval()
 
@@ -212,8 +218,9 @@ def main():
                 with torch.inference_mode():
                     model(*xs).sum().item()
 
-            median, fastest = time_runs(args.repeats, forward)
-        print(f"{net:<9} {'torch':<8} {f'{height}x{width}':>9} {median:>10.1f} {fastest:>9.1f}")
+            median, fastest, cpu = time_runs(args.repeats, forward)
+        size = f"{height}x{width}"
+        print(f"{net:<9} {'torch':<8} {size:>9} {median:>10.1f} {fastest:>9.1f} {cpu:>9.1f}")
 
 
 if __name__ == "__main__":

@@ -88,7 +88,14 @@ fn every_network_convolution_matches_burn_on_flex() {
     assert!(shapes.iter().any(|s| s.2 == 5) && shapes.iter().any(|s| s.2 == 1));
     // Odd sizes, a batch of 4, and one-pixel sides (reflection becomes repetition).
     // Widths past one tile (48 or 128 positions) store most tiles straight to the output.
-    let sizes = [(1, 13, 11), (4, 6, 9), (1, 1, 7), (2, 5, 1), (1, 16, 16), (2, 3, 130)];
+    let sizes = [
+        (1, 13, 11),
+        (4, 6, 9),
+        (1, 1, 7),
+        (2, 5, 1),
+        (1, 16, 16),
+        (2, 3, 130),
+    ];
     let mut worst = 0.0f32;
     for &(channels_in, channels_out, kernel, reflect) in &shapes {
         let conv = layer(channels_in, channels_out, kernel, reflect);

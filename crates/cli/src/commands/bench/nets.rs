@@ -52,6 +52,8 @@ struct Timing {
     width: usize,
     median_ms: f64,
     min_ms: f64,
+    /// Median CPU time per pass of all threads (Linux); `null` elsewhere.
+    cpu_ms: Option<f64>,
     gmacs: f64,
     gmac_per_s: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -162,23 +164,56 @@ fn test_input(channels: usize, height: usize, width: usize, device: &Device) -> 
     .expect("a 4-d shape")
 }
 
+/// What `repeats` timed passes took.
+struct Times {
+    median_ms: f64,
+    min_ms: f64,
+    /// Median CPU time of the process's threads per pass (Linux), which the other programs on
+    /// a shared machine disturb less than the wall time.
+    cpu_ms: Option<f64>,
+}
+
+/// CPU time of every thread of this process so far (Linux `schedstat`), in ms.
+fn process_cpu_ms() -> Option<f64> {
+    let tasks = std::fs::read_dir("/proc/self/task").ok()?;
+    let mut total_ns = 0.0;
+    for task in tasks {
+        let stat = std::fs::read_to_string(task.ok()?.path().join("schedstat")).ok()?;
+        total_ns += stat.split_whitespace().next()?.parse::<f64>().ok()?;
+    }
+    Some(total_ns / 1e6)
+}
+
+fn median(values: &mut [f64]) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values[values.len() / 2]
+}
+
 /// Median and minimum of `repeats` timed runs of `pass` (which must read its result back, so
 /// that asynchronous devices are timed to completion).
 fn time_passes(
     repeats: usize,
     progress: &ProgressBar,
     mut pass: impl FnMut() -> anyhow::Result<()>,
-) -> anyhow::Result<(f64, f64)> {
+) -> anyhow::Result<Times> {
     pass()?; // warm-up: first-touch allocations, kernel compilation on GPUs
     let mut times = Vec::with_capacity(repeats);
+    let mut cpu_times = Vec::with_capacity(repeats);
     for _ in 0..repeats {
-        let start = Instant::now();
+        let (start, cpu_start) = (Instant::now(), process_cpu_ms());
         pass()?;
         times.push(start.elapsed().as_secs_f64() * 1e3);
+        if let (Some(start), Some(end)) = (cpu_start, process_cpu_ms()) {
+            cpu_times.push(end - start);
+        }
         progress.inc(1);
     }
-    times.sort_by(f64::total_cmp);
-    Ok((times[times.len() / 2], times[0]))
+    let min_ms = times.iter().copied().fold(f64::INFINITY, f64::min);
+    Ok(Times {
+        median_ms: median(&mut times),
+        min_ms,
+        cpu_ms: (cpu_times.len() == repeats).then(|| median(&mut cpu_times)),
+    })
 }
 
 /// [`time_passes`], then with `profile` one more pass with every layer timed.
@@ -188,7 +223,7 @@ fn measure(
     progress: &ProgressBar,
     mut pass: impl FnMut() -> anyhow::Result<()>,
     norms_ms: impl FnOnce() -> anyhow::Result<f64>,
-) -> anyhow::Result<((f64, f64), Option<Profile>)> {
+) -> anyhow::Result<(Times, Option<Profile>)> {
     let times = time_passes(repeats, progress, &mut pass)?;
     if !profile {
         return Ok((times, None));
@@ -299,7 +334,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             progress.set_message(format!("{net} on {device_name}"));
             let figures = complexity(net, height, width);
             let padded = [figures.padded_height, figures.padded_width];
-            let measured: anyhow::Result<((f64, f64), Option<Profile>)> = match net {
+            let measured: anyhow::Result<(Times, Option<Profile>)> = match net {
                 NetKind::Temporal => {
                     let model = TemporalFusionNet::new(NormKind::Layer, &device);
                     let inputs = [(1, "d"), (3, "c"), (1, "dp"), (3, "cp")]
@@ -327,7 +362,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                     })
                 }
             };
-            let ((median_ms, min_ms), profile) =
+            let (times, profile) =
                 measured.with_context(|| format!("timing {net} on {device_name}"))?;
             let gmacs = figures.macs as f64 / 1e9;
             timings.push(Timing {
@@ -335,10 +370,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 device: device_name.clone(),
                 height,
                 width,
-                median_ms,
-                min_ms,
+                median_ms: times.median_ms,
+                min_ms: times.min_ms,
+                cpu_ms: times.cpu_ms,
                 gmacs,
-                gmac_per_s: gmacs / (median_ms / 1e3),
+                gmac_per_s: gmacs / (times.median_ms / 1e3),
                 profile,
             });
         }
@@ -348,19 +384,20 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         println!("{}", serde_json::to_string_pretty(&timings)?);
     } else {
         println!(
-            "{:<9} {:<8} {:>9} {:>10} {:>9} {:>7} {:>8}",
-            "net", "device", "size", "median ms", "min ms", "GMACs", "GMAC/s"
+            "{:<9} {:<8} {:>9} {:>10} {:>9} {:>7} {:>8} {:>9}",
+            "net", "device", "size", "median ms", "min ms", "GMACs", "GMAC/s", "cpu ms"
         );
         for t in &timings {
             println!(
-                "{:<9} {:<8} {:>9} {:>10.1} {:>9.1} {:>7.2} {:>8.1}",
+                "{:<9} {:<8} {:>9} {:>10.1} {:>9.1} {:>7.2} {:>8.1} {:>9}",
                 t.net,
                 t.device,
                 format!("{}x{}", t.height, t.width),
                 t.median_ms,
                 t.min_ms,
                 t.gmacs,
-                t.gmac_per_s
+                t.gmac_per_s,
+                t.cpu_ms.map_or("-".into(), |ms| format!("{ms:.1}"))
             );
         }
         for t in &timings {
