@@ -4,12 +4,14 @@
 
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
-use burn::nn::{BatchNorm, BatchNormConfig, GroupNorm, GroupNormConfig, PaddingConfig2d};
+use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
 use burn::tensor::activation::{leaky_relu, relu};
 use burn::tensor::module::{interpolate, max_pool2d};
 use burn::tensor::ops::{InterpolateMode, InterpolateOptions, MaxPoolOptions, PadMode};
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
+
+pub use crate::norm::GroupNorm;
 
 /// ε of every normalisation layer (PyTorch's default).
 pub const NORM_EPSILON: f64 = 1e-5;
@@ -49,7 +51,7 @@ impl NormKind {
     }
 
     /// The group count of the group norm that implements this normalisation.
-    fn groups(self, channels: usize) -> usize {
+    pub fn groups(self, channels: usize) -> usize {
         match self {
             NormKind::Layer => 1,
             NormKind::Instance => channels,
@@ -59,9 +61,7 @@ impl NormKind {
 
 /// An affine normalisation of `channels` channels of the given kind.
 pub fn norm(kind: NormKind, channels: usize, device: &Device) -> GroupNorm {
-    GroupNormConfig::new(kind.groups(channels), channels)
-        .with_epsilon(NORM_EPSILON)
-        .init(device)
+    GroupNorm::new(kind, channels, device)
 }
 
 /// The convolution of an `rconv`: 3×3, with bias, no padding of its own.
@@ -89,6 +89,7 @@ pub fn same_conv(
 /// On burn-flex outside autodiff this is [`crate::cpu_conv`]'s kernel, which reads the
 /// reflected borders while staging the input instead of building a padded tensor; autodiff
 /// and the GPU backends run burn's pad and convolution.
+#[allow(clippy::result_large_err)] // the seam hands the tensor back untouched
 pub fn reflect_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     let label = conv_label(conv, &x);
     match record(&label, || crate::cpu_conv::flex::try_conv2d(conv, x, true)) {
@@ -102,6 +103,7 @@ pub fn reflect_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
 
 /// Runs a convolution with its own (zero) padding, e.g. a [`same_conv`]: [`crate::cpu_conv`]'s
 /// kernel on burn-flex outside autodiff, burn's `Conv2d::forward` otherwise.
+#[allow(clippy::result_large_err)] // the seam hands the tensor back untouched
 pub fn zero_pad_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     let label = conv_label(conv, &x);
     record(&label, || {

@@ -6,6 +6,10 @@
 //! autodiff (training keeps burn's kernels and their backward), a dtype other than f32, a
 //! stride, dilation, group count, kernel or padding the kernel does not cover.
 
+// `Err` hands the caller's tensor back untouched for burn to run; boxing it would cost an
+// allocation per layer for nothing.
+#![allow(clippy::result_large_err)]
+
 use std::sync::atomic::{AtomicU8, Ordering};
 
 use burn::nn::conv::Conv2d;
