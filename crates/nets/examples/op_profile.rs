@@ -157,7 +157,8 @@ fn main() {
     let instance_norm = norm(NormKind::Instance, c, &device);
     let half = max_pool(x.clone());
     let conv = same_conv(c, c, 3, &device);
-    let ops: Vec<(&str, Box<dyn Fn() -> Tensor<4>>)> = vec![
+    type Op<'a> = Box<dyn Fn() -> Tensor<4> + 'a>;
+    let ops: Vec<(&str, Op)> = vec![
         ("reflect pad", Box::new(|| reflect_pad1(x.clone()))),
         ("layer norm", Box::new(|| layer_norm.forward(x.clone()))),
         (
