@@ -227,6 +227,20 @@ fn exact_depth_and_correct_poses_reproject_with_tiny_error() {
     );
 }
 
+/// A render whose estimated depth is made later (Blender's, issue 14) has gt/ but no depth/:
+/// the check reprojects the ground truth and has no depth/gt ratio to report.
+#[test]
+fn a_sequence_without_depth_folder_is_checked_on_its_ground_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("s");
+    Scene::new(trajectory(6, 0.05, 0.03)).write(&path);
+    std::fs::remove_dir_all(path.join("depth")).unwrap();
+    let report = check_sequence(&Sequence::open(&path).unwrap(), &CheckOptions::default()).unwrap();
+    assert!(error(&report) < 1e-3, "{report:#?}");
+    assert!(report.ground_truth_ratio.is_none(), "{report:#?}");
+    assert!(report.warnings.is_empty(), "{:?}", report.warnings);
+}
+
 #[test]
 fn nearest_sampling_is_close_but_coarser_than_bilinear() {
     let dir = tempfile::tempdir().unwrap();

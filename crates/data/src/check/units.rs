@@ -141,9 +141,10 @@ pub const OUTLIER_FACTOR: f64 = 1.5;
 /// Most pixels sampled per frame for the ratio.
 const RATIO_SAMPLES: usize = 20_000;
 
-/// The depth/gt ratios of a sequence with gt/ (every frame), or `None` without gt/.
+/// The depth/gt ratios of a sequence with gt/ (every frame), or `None` without gt/ or without
+/// depth/ (a render whose estimate is made later has nothing to compare).
 pub(crate) fn ground_truth_ratio(seq: &Sequence) -> Result<Option<GroundTruthRatio>, DataError> {
-    if !seq.has_gt() {
+    if !seq.has_gt() || !seq.has_depth() {
         return Ok(None);
     }
     let mut frame_ratios = Vec::with_capacity(seq.frame_count());
