@@ -4,12 +4,14 @@
 
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
-use burn::nn::{BatchNorm, BatchNormConfig, GroupNorm, GroupNormConfig, PaddingConfig2d};
+use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
 use burn::tensor::activation::{leaky_relu, relu};
 use burn::tensor::module::{interpolate, max_pool2d};
 use burn::tensor::ops::{InterpolateMode, InterpolateOptions, MaxPoolOptions, PadMode};
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
+
+pub use crate::norm::GroupNorm;
 
 /// ε of every normalisation layer (PyTorch's default).
 pub const NORM_EPSILON: f64 = 1e-5;
@@ -49,7 +51,7 @@ impl NormKind {
     }
 
     /// The group count of the group norm that implements this normalisation.
-    fn groups(self, channels: usize) -> usize {
+    pub fn groups(self, channels: usize) -> usize {
         match self {
             NormKind::Layer => 1,
             NormKind::Instance => channels,
@@ -59,9 +61,7 @@ impl NormKind {
 
 /// An affine normalisation of `channels` channels of the given kind.
 pub fn norm(kind: NormKind, channels: usize, device: &Device) -> GroupNorm {
-    GroupNormConfig::new(kind.groups(channels), channels)
-        .with_epsilon(NORM_EPSILON)
-        .init(device)
+    GroupNorm::new(kind, channels, device)
 }
 
 /// The convolution of an `rconv`: 3×3, with bias, no padding of its own.

@@ -13,6 +13,7 @@ pub mod input;
 pub mod kind;
 pub mod layers;
 pub mod losses;
+pub mod norm;
 pub mod spatial;
 pub mod temporal;
 pub mod unet;

@@ -1,9 +1,9 @@
 //! Θ, the temporal fusion network (SPEC §2): α = Θ(d_t, c_t, d_p, c_p), the weight of the
 //! current depth `d_t` in `d_f = α·d_t + (1−α)·d_p` (the paper's convention).
 
+use crate::layers::GroupNorm;
 use burn::module::Module;
 use burn::nn::conv::Conv2d;
-use burn::nn::GroupNorm;
 use burn::tensor::activation::{relu, sigmoid};
 use burn::tensor::{Device, Tensor};
 

@@ -1,0 +1,59 @@
+//! The networks' group norms (layer norm = one group, instance norm = one group per channel),
+//! with their statistics reduced one image axis at a time.
+//!
+//! burn's `GroupNorm` flattens each group into one axis and reduces it with a single
+//! `mean_dim`. Issue 17 found Θ and Φ wrong on burn-wgpu 0.22.1 exactly once a norm group holds
+//! more than 2¹⁸ elements, which points at a `mean_dim`/`sum_dim` over so long an axis
+//! (cubek-reduce 0.3.1); `crates/nets/tests/wgpu_reductions.rs` pins it (not yet run on a
+//! machine with its wgpu build at the time of writing). Reducing W, then H, then (layer norm) C gives the same
+//! statistics — every partial mean covers the same number of elements — with no reduced axis
+//! longer than an image side, on every backend. The reproducing test is
+//! `crates/nets/tests/wgpu_reductions.rs`; once it passes with burn's `GroupNorm`, this module
+//! can go back to it (the parameter names `gamma`/`beta` are the same).
+
+use burn::module::{Module, Param};
+use burn::tensor::{Device, Tensor};
+
+use crate::layers::{NormKind, NORM_EPSILON};
+
+/// An affine normalisation of `[N, C, H, W]` activations: one scale `gamma` and one shift
+/// `beta` per channel, statistics per sample over C×H×W (layer) or per channel over H×W
+/// (instance).
+#[derive(Module, Debug)]
+pub struct GroupNorm {
+    pub gamma: Param<Tensor<1>>,
+    pub beta: Param<Tensor<1>>,
+    #[module(skip)]
+    pub kind: NormKind,
+}
+
+impl GroupNorm {
+    /// `channels` channels, `gamma = 1`, `beta = 0` (PyTorch's initialisation).
+    pub fn new(kind: NormKind, channels: usize, device: &Device) -> Self {
+        Self {
+            gamma: Param::from_tensor(Tensor::ones([channels], device)),
+            beta: Param::from_tensor(Tensor::zeros([channels], device)),
+            kind,
+        }
+    }
+
+    /// `(x − mean) / sqrt(var + ε) · gamma + beta`, with the biased variance as PyTorch uses.
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        let [_, channels, _, _] = x.dims();
+        let mean = self.statistic(x.clone());
+        let centred = x - mean;
+        let variance = self.statistic(centred.clone().square());
+        let normalised = centred / variance.add_scalar(NORM_EPSILON).sqrt();
+        normalised * self.gamma.val().reshape([1, channels, 1, 1])
+            + self.beta.val().reshape([1, channels, 1, 1])
+    }
+
+    /// The mean over each group, kept broadcastable: `[N, 1, 1, 1]` or `[N, C, 1, 1]`.
+    fn statistic(&self, x: Tensor<4>) -> Tensor<4> {
+        let per_channel = x.mean_dim(3).mean_dim(2);
+        match self.kind {
+            NormKind::Layer => per_channel.mean_dim(1),
+            NormKind::Instance => per_channel,
+        }
+    }
+}
