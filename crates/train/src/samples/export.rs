@@ -5,7 +5,10 @@ use std::path::Path;
 
 use tcod_data::formats::npy::write_npy;
 use tcod_data::formats::rgb::{to_rgb8, write_mask, write_rgb, write_rgb8};
-use tcod_fusion::contact_sheet::{contact_sheet, titled};
+use tcod_fusion::colour_bar::colour_bar;
+use tcod_fusion::contact_sheet::{
+    blit, contact_sheet, filled_rgb, titled, CAPTION_HEIGHT, SHEET_COLOUR,
+};
 use tcod_fusion::pictures::{colourise_depth, DepthRange};
 use tcod_geometry::{is_valid_depth, Image};
 
@@ -33,8 +36,9 @@ pub fn write_sample(dir: &Path, sample: &ThetaSample) -> Result<Image<u8>, Sampl
     Ok(sheet)
 }
 
-/// The sample's panels, one depth colour range for all three depth maps: c_t, c_p, d_t, d_p,
-/// g, the valid mask, and the BCE target `1[|d_t − g| < |d_p − g|]` (white: trust d_t).
+/// The sample's panels, one depth colour range for all three depth maps (its colour bar, in
+/// metres, on the right): c_t, c_p, d_t, d_p, g, the valid mask, and the BCE target
+/// `1[|d_t − g| < |d_p − g|]` (white: trust d_t).
 pub fn sample_sheet(sample: &ThetaSample) -> Image<u8> {
     let range = DepthRange::from_samples(
         sample
@@ -88,5 +92,44 @@ pub fn sample_sheet(sample: &ThetaSample) -> Image<u8> {
         meta.depth_scale,
         if meta.flip { "  flipped" } else { "" }
     );
-    titled(&contact_sheet(&panels, 4), &title)
+    titled(&with_bar_beside(&contact_sheet(&panels, 4), &range), &title)
+}
+
+/// `sheet` with the depth colour bar of `range` to its right, as tall as the sheet.
+fn with_bar_beside(sheet: &Image<u8>, range: &DepthRange) -> Image<u8> {
+    let bar = colour_bar(&range.scale(), sheet.height(), CAPTION_HEIGHT);
+    let mut out = filled_rgb(
+        sheet.width() + bar.width(),
+        sheet.height().max(bar.height()),
+        SHEET_COLOUR,
+    );
+    blit(&mut out, sheet, 0, 0);
+    blit(&mut out, &bar, sheet.width(), 0);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tcod_fusion::colour_bar::{colour_bar_width, strip_placement};
+
+    #[test]
+    fn the_sheet_carries_the_depth_bar_whose_ends_are_the_ranges_colours() {
+        let sheet = filled_rgb(300, 200, [1, 2, 3]);
+        let range = DepthRange {
+            near: 0.5,
+            far: 6.0,
+        };
+        let scale = range.scale();
+        let out = with_bar_beside(&sheet, &range);
+        assert_eq!(out.width(), 300 + colour_bar_width(&scale));
+        assert_eq!(out.pixel(10, 10), &[1, 2, 3], "the sheet is kept");
+        let strip = strip_placement(&scale, out.height(), CAPTION_HEIGHT);
+        let x = 300 + strip.left + strip.width / 2;
+        assert_eq!(out.pixel(x, strip.top), &scale.colour(6.0));
+        assert_eq!(
+            out.pixel(x, strip.top + strip.height - 1),
+            &scale.colour(0.5)
+        );
+    }
 }
