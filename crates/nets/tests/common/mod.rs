@@ -40,3 +40,19 @@ pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
         .map(|(x, y)| (x - y).abs())
         .fold(0.0, f32::max)
 }
+
+/// The wgpu device, or `None` (with a note) when this machine has no wgpu adapter — Mesa's
+/// lavapipe counts as one. Initialised once per test binary.
+#[cfg(feature = "wgpu")]
+pub fn wgpu_device() -> Option<Device> {
+    static DEVICE: std::sync::OnceLock<Option<Device>> = std::sync::OnceLock::new();
+    DEVICE
+        .get_or_init(|| match Device::wgpu_options().init() {
+            Ok(device) => Some(device),
+            Err(error) => {
+                eprintln!("note: no wgpu adapter ({error}), skipping the wgpu tests");
+                None
+            }
+        })
+        .clone()
+}

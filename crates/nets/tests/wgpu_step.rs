@@ -1,0 +1,190 @@
+//! One training step of Θ and of Φ — forward, loss, backward, Adam — on wgpu against burn-flex
+//! from the same weights and batch: the loss and every updated weight agree (issue 17). The
+//! batch is 2 × 112×144, where Θ's full-resolution layer norms hold 387,072 values per group
+//! (beyond the 2¹⁸ that burn-wgpu reduces right) and its batch norms reduce 2·56·72 per channel.
+//!
+//! In CI wgpu runs on Mesa's software Vulkan (lavapipe); without an adapter the tests skip.
+#![cfg(feature = "wgpu")]
+
+mod common;
+
+use std::collections::BTreeMap;
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Tensor, TensorData};
+use common::wgpu_device;
+use tcod_nets::losses::{aleatoric, temporal_loss_terms};
+use tcod_nets::weights::{read_checkpoint, HostTensor, SafetensorsOptions};
+use tcod_nets::{Device, NormKind, SpatialFusionNet, TemporalFusionNet};
+
+const BATCH: usize = 2;
+const SIZE: [usize; 2] = [112, 144];
+/// Relative agreement of the loss and of each updated weight tensor.
+const TOLERANCE: f64 = 1e-4;
+/// Larger than the paper's rates so that one step moves the weights measurably.
+const LEARNING_RATE: f64 = 1e-3;
+
+fn field(channels: usize, seed: usize, low: f32, high: f32) -> Vec<f32> {
+    let [height, width] = SIZE;
+    (0..BATCH * channels * height * width)
+        .map(|i| {
+            let (y, x) = ((i / width) % height, i % width);
+            let t = (seed + i / (height * width)) as f32;
+            let smooth = ((x as f32 * 0.05 + t).sin() * (y as f32 * 0.07 - t).cos() + 1.0) / 2.0;
+            let texture = ((i * 2654435761 + seed * 97) % 1000) as f32 / 1000.0;
+            low + (high - low) * (0.8 * smooth + 0.2 * texture)
+        })
+        .collect()
+}
+
+fn tensor(data: &[f32], channels: usize, device: &Device) -> Tensor<4> {
+    let [height, width] = SIZE;
+    Tensor::from_data(
+        TensorData::new(data.to_vec(), [BATCH, channels, height, width]),
+        device,
+    )
+}
+
+/// The batch, on the host: depth, rgb, prior depth, prior rgb, ground truth, mask.
+fn batch() -> [(Vec<f32>, usize); 6] {
+    let depth = field(1, 1, 0.2, 1.0);
+    let gt: Vec<f32> = depth
+        .iter()
+        .zip(field(1, 7, 0.9, 1.1))
+        .map(|(d, f)| d * f)
+        .collect();
+    let mask = field(1, 8, 0.0, 1.0)
+        .iter()
+        .map(|v| if *v > 0.1 { 1.0 } else { 0.0 })
+        .collect();
+    [
+        (depth, 1),
+        (field(3, 2, 0.0, 1.0), 3),
+        (field(1, 3, 0.2, 1.0), 1),
+        (field(3, 4, 0.0, 1.0), 3),
+        (gt, 1),
+        (mask, 1),
+    ]
+}
+
+/// Every tensor of a saved network by its release key.
+fn saved(save: impl FnOnce(&std::path::Path)) -> BTreeMap<String, HostTensor> {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("net.safetensors");
+    save(&path);
+    read_checkpoint(&path).unwrap().tensors
+}
+
+/// The worst relative difference over the tensors: max |a − b| / max |b| per tensor.
+fn worst_tensor_difference(
+    a: &BTreeMap<String, HostTensor>,
+    b: &BTreeMap<String, HostTensor>,
+) -> (f64, String) {
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+    a.iter()
+        .map(|(key, x)| {
+            let y = &b[key];
+            let scale = y.data.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-12) as f64;
+            let difference = x
+                .data
+                .iter()
+                .zip(&y.data)
+                .fold(0f32, |m, (p, q)| m.max((p - q).abs())) as f64;
+            (difference / scale, key.clone())
+        })
+        .fold((0.0, String::new()), |worst, this| {
+            if this.0 > worst.0 {
+                this
+            } else {
+                worst
+            }
+        })
+}
+
+fn relative(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1e-12)
+}
+
+/// One Adam step of Θ on `device`'s autodiff version: the loss and the updated weights.
+fn theta_step(net: TemporalFusionNet, device: &Device) -> (f64, BTreeMap<String, HostTensor>) {
+    let device = device.clone().autodiff();
+    let net = net.to_device(&device).train();
+    let [d, c, pd, pc, gt, mask] = batch().map(|(data, channels)| tensor(&data, channels, &device));
+    let logits = net.forward_logits(d.clone(), c, pd.clone(), pc);
+    let loss = temporal_loss_terms(logits, d, pd, gt, mask, None).weighted(1.0, 0.1, 1.0, 0.0);
+    let value = loss.clone().try_into_scalar::<f64>().unwrap();
+    let grads = GradientsParams::from_grads(loss.backward(), &net);
+    let net = AdamConfig::new()
+        .with_epsilon(1e-8)
+        .init()
+        .step(LEARNING_RATE, net, grads)
+        .valid();
+    let updated = saved(|path| {
+        net.save_safetensors(path, SafetensorsOptions::default())
+            .unwrap()
+    });
+    (value, updated)
+}
+
+fn phi_step(net: SpatialFusionNet, device: &Device) -> (f64, BTreeMap<String, HostTensor>) {
+    let device = device.clone().autodiff();
+    let net = net.to_device(&device).train();
+    let [d, c, _, _, gt, mask] = batch().map(|(data, channels)| tensor(&data, channels, &device));
+    let s = net.forward(Tensor::cat(vec![d.clone(), c], 1));
+    let loss = aleatoric(s, d, gt, mask, 0.03);
+    let value = loss.clone().try_into_scalar::<f64>().unwrap();
+    let grads = GradientsParams::from_grads(loss.backward(), &net);
+    let net = AdamConfig::new()
+        .with_epsilon(1e-8)
+        .init()
+        .step(LEARNING_RATE, net, grads)
+        .valid();
+    let updated = saved(|path| {
+        net.save_safetensors(path, SafetensorsOptions::default())
+            .unwrap()
+    });
+    (value, updated)
+}
+
+#[test]
+#[ignore = "burn-cubecl 0.22.1's interpolate_backward kernel panics on Θ's resizes (issue 17, open)"]
+fn a_theta_training_step_on_wgpu_matches_flex() {
+    let Some(wgpu) = wgpu_device() else { return };
+    let net = TemporalFusionNet::new(NormKind::Layer, &Device::flex());
+    let (loss_flex, weights_flex) = theta_step(net.clone(), &Device::flex());
+    let (loss_wgpu, weights_wgpu) = theta_step(net, &wgpu);
+    let loss_difference = relative(loss_wgpu, loss_flex);
+    let (weight_difference, key) = worst_tensor_difference(&weights_wgpu, &weights_flex);
+    eprintln!(
+        "Θ step: loss {loss_flex:.6} (flex) vs {loss_wgpu:.6} (wgpu), relative {loss_difference:.2e}; \
+         worst weight tensor {key}: {weight_difference:.2e}"
+    );
+    assert!(loss_difference <= TOLERANCE, "Θ loss: {loss_difference}");
+    assert!(
+        weight_difference <= TOLERANCE,
+        "Θ {key}: {weight_difference}"
+    );
+}
+
+#[test]
+#[ignore = "loss matches (0 relative) but biases whose true gradient is 0 (before a norm) get \
+            Adam's noise-driven ±lr first step; compare only parameters with real gradients \
+            (issue 17, open)"]
+fn a_phi_training_step_on_wgpu_matches_flex() {
+    let Some(wgpu) = wgpu_device() else { return };
+    let net = SpatialFusionNet::new(NormKind::Instance, &Device::flex());
+    let (loss_flex, weights_flex) = phi_step(net.clone(), &Device::flex());
+    let (loss_wgpu, weights_wgpu) = phi_step(net, &wgpu);
+    let loss_difference = relative(loss_wgpu, loss_flex);
+    let (weight_difference, key) = worst_tensor_difference(&weights_wgpu, &weights_flex);
+    eprintln!(
+        "Φ step: loss {loss_flex:.6} (flex) vs {loss_wgpu:.6} (wgpu), relative {loss_difference:.2e}; \
+         worst weight tensor {key}: {weight_difference:.2e}"
+    );
+    assert!(loss_difference <= TOLERANCE, "Φ loss: {loss_difference}");
+    assert!(
+        weight_difference <= TOLERANCE,
+        "Φ {key}: {weight_difference}"
+    );
+}
