@@ -121,4 +121,16 @@ fn infer_and_eval_write_animated_comparisons_of_the_whole_sequence() {
     assert!(!output.status.success());
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("--video"), "{stderr}");
+
+    // An .mp4 name would be both the animation and its MP4 beside it: refused.
+    let output = tcod(&[
+        "eval",
+        "--sequence",
+        sequence.to_str().unwrap(),
+        "--video",
+        root.join("v.mp4").to_str().unwrap(),
+    ]);
+    assert_eq!(output.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("must end in .png"), "{stderr}");
 }

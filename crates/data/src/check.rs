@@ -708,7 +708,7 @@ fn relative_errors(
 }
 
 /// The median (mean of the two middle values for even counts); `None` when empty.
-fn median(values: &mut [f32]) -> Option<f64> {
+pub(crate) fn median(values: &mut [f32]) -> Option<f64> {
     let n = values.len();
     if n == 0 {
         return None;

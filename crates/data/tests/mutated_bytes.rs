@@ -176,11 +176,11 @@ proptest! {
         }
         std::fs::write(&json, &bytes).unwrap();
         match Sequence::open(&seq) {
-            Err(error) => prop_assert!(error.to_string().contains("seq"), "{}", error),
+            Err(error) => prop_assert!(error.to_string().contains(&seq.display().to_string()), "{}", error),
             // A sequence that still opens must still be consistent with its files or say why.
             Ok(sequence) => {
                 if let Err(error) = sequence.verify() {
-                    prop_assert!(error.to_string().contains("seq"), "{}", error);
+                    prop_assert!(error.to_string().contains(&seq.display().to_string()), "{}", error);
                 }
             }
         }

@@ -104,6 +104,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         "--epi-rows-per-frame must be between 1 and {MAX_EPI_ROWS_PER_FRAME}, got {}",
         args.epi_rows_per_frame
     );
+    // The animation is a PNG and its MP4 goes beside it: a path ending in .mp4 would be both.
+    if let Some(video) = &args.video {
+        anyhow::ensure!(
+            video
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("png")),
+            "--video {} must end in .png (an animated PNG; the MP4 is written beside it)",
+            video.display()
+        );
+    }
     // Outputs are checked before the (long) scoring: never an input, and their folder exists.
     for (name, output) in [
         ("--json-out", &args.json_out),

@@ -115,18 +115,39 @@ impl StagedOutput {
     /// with `--force`).
     pub fn commit(mut self) -> anyhow::Result<()> {
         if self.target.exists() {
-            let old = self.staging.with_extension("old");
+            // A name of this run's own, so a stale one from a crashed run cannot block the move.
+            let old = PathBuf::from(format!("{}.old", self.staging.display()));
+            if old.exists() {
+                std::fs::remove_dir_all(&old)
+                    .with_context(|| format!("removing the stale {}", old.display()))?;
+            }
             std::fs::rename(&self.target, &old)
                 .with_context(|| format!("moving the old {} aside", self.target.display()))?;
-            std::fs::rename(&self.staging, &self.target)
-                .with_context(|| format!("moving the results into {}", self.target.display()))?;
-            std::fs::remove_dir_all(&old)
-                .with_context(|| format!("removing the old {}", old.display()))?;
+            if let Err(error) = std::fs::rename(&self.staging, &self.target) {
+                // Put the old results back and keep the new ones where they are: nothing lost.
+                let _ = std::fs::rename(&old, &self.target);
+                self.committed = true;
+                return Err(error).with_context(|| {
+                    format!(
+                        "moving the results into {} (they are kept in {})",
+                        self.target.display(),
+                        self.staging.display()
+                    )
+                });
+            }
+            self.committed = true;
+            if let Err(error) = std::fs::remove_dir_all(&old) {
+                eprintln!(
+                    "warning: the results are in {}, but the replaced folder {} could not be removed: {error}",
+                    self.target.display(),
+                    old.display()
+                );
+            }
         } else {
             std::fs::rename(&self.staging, &self.target)
                 .with_context(|| format!("moving the results into {}", self.target.display()))?;
+            self.committed = true;
         }
-        self.committed = true;
         Ok(())
     }
 }
@@ -143,6 +164,23 @@ impl Drop for StagedOutput {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_forced_replacement_swaps_folders_even_with_a_stale_old_one_beside() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("out");
+        std::fs::create_dir(&target).unwrap();
+        std::fs::write(target.join("old.txt"), "old").unwrap();
+        let staged = StagedOutput::begin(&target, "--out", true).unwrap();
+        // Left by a crashed run of the same pid: must not block the move.
+        let stale = PathBuf::from(format!("{}.old", staged.dir().display()));
+        std::fs::create_dir_all(stale.join("x")).unwrap();
+        std::fs::write(staged.dir().join("new.txt"), "new").unwrap();
+        staged.commit().unwrap();
+        assert!(target.join("new.txt").exists() && !target.join("old.txt").exists());
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(left.len(), 1, "only the output remains: {left:?}");
+    }
 
     #[test]
     fn an_existing_output_needs_force_and_a_failed_run_leaves_nothing() {

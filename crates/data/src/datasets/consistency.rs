@@ -89,13 +89,12 @@ pub fn capped_mean_error(
     (count >= MIN_POINTS).then(|| sum / count as f64)
 }
 
+/// The check's median, once at least [`MIN_POINTS`] points landed.
 fn median(values: &mut [f32]) -> Option<f64> {
     if values.len() < MIN_POINTS {
         return None;
     }
-    let middle = values.len() / 2;
-    let (_, m, _) = values.select_nth_unstable_by(middle, |a, b| a.total_cmp(b));
-    Some(*m as f64)
+    crate::check::median(values)
 }
 
 /// The scores of competing pose interpretations and the one chosen.
