@@ -171,7 +171,8 @@ pub fn read_animated_png(path: &Path) -> Result<Animation, PictureError> {
             ),
         });
     }
-    let mut frames = Vec::with_capacity(control.num_frames as usize);
+    // The count comes from the file: reserve little up front, frames grow as they decode.
+    let mut frames = Vec::with_capacity((control.num_frames as usize).min(256));
     let mut frame_seconds = 0.0;
     let mut buffer = vec![0u8; reader.output_buffer_size().unwrap_or(width * height * 3)];
     for index in 0..control.num_frames as usize {
