@@ -95,6 +95,8 @@ pub enum TrainBenchError {
         height: usize,
         width: usize,
     },
+    #[error("profiling the step on {device}: {message}")]
+    Profile { device: String, message: String },
     #[error("training {net} on {device}")]
     Training {
         net: NetKind,
@@ -244,7 +246,7 @@ pub fn bench_train_with_progress(
     })
 }
 
-fn net_kind(net: Network) -> NetKind {
+pub(crate) fn net_kind(net: Network) -> NetKind {
     match net {
         Network::Temporal => NetKind::Temporal,
         Network::Spatial => NetKind::Spatial,
@@ -328,10 +330,10 @@ fn unit_value(stream: u64, i: usize) -> f32 {
 
 /// The shape of the random batch, `[B, C, H, W]` with `C` given per tensor.
 #[derive(Clone, Copy)]
-struct Shape {
-    batch: usize,
-    height: usize,
-    width: usize,
+pub(crate) struct Shape {
+    pub(crate) batch: usize,
+    pub(crate) height: usize,
+    pub(crate) width: usize,
 }
 
 impl Shape {
@@ -371,7 +373,7 @@ impl Shape {
         vec![1.0; self.len(1)]
     }
 
-    fn theta_batch(self, device: &Device) -> ThetaBatch {
+    pub(crate) fn theta_batch(self, device: &Device) -> ThetaBatch {
         let depth = self.inverse_depth(1);
         let prior = Self::perturbed(&depth, 2, 0.1);
         let gt = Self::perturbed(&depth, 3, 0.04);
@@ -385,7 +387,7 @@ impl Shape {
         }
     }
 
-    fn phi_batch(self, device: &Device) -> PhiBatch {
+    pub(crate) fn phi_batch(self, device: &Device) -> PhiBatch {
         let depth = self.inverse_depth(1);
         let gt = Self::perturbed(&depth, 3, 0.04);
         PhiBatch {

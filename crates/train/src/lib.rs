@@ -15,6 +15,7 @@ pub mod run;
 pub mod run_log;
 pub mod samples;
 pub mod schedule;
+pub mod step_profile;
 pub mod steps;
 
 pub use recipe::{Recipe, RecipeError, Stage};

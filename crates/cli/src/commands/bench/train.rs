@@ -11,6 +11,7 @@ use tcod_train::bench::{
     bench_train_with_progress, check_sizes, TrainBenchError, TrainBenchOptions, TrainBenchReport,
 };
 use tcod_train::recipe::Network;
+use tcod_train::step_profile::{profile_train_step, StepProfile};
 
 use crate::commands::model::{device_arg, parse_size};
 
@@ -32,6 +33,11 @@ pub struct Args {
     /// Timed optimiser steps (after one untimed warm-up step); the median is reported.
     #[arg(long, default_value_t = 5)]
     steps: usize,
+    /// Split the step instead: forward (with the loss), backward and Adam timed on the real
+    /// step, then every layer's forward and backward timed by replaying it alone with the
+    /// step's shapes and parameters (what the layers do not cover is shown as the rest).
+    #[arg(long)]
+    profile: bool,
     /// Print the result as JSON instead of text.
     #[arg(long)]
     json: bool,
@@ -54,6 +60,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         device_name: args.device.clone(),
     };
 
+    if args.profile {
+        return profile(&options, args.json);
+    }
     let progress = ProgressBar::new(options.total_steps() as u64);
     progress.set_style(
         ProgressStyle::with_template("{msg:24} [{bar:30}] {pos}/{len} steps")
@@ -69,6 +78,81 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         print_text(&report);
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `--profile`: the step's passes and its layers.
+fn profile(options: &TrainBenchOptions, json: bool) -> anyhow::Result<ExitCode> {
+    let progress = ProgressBar::new_spinner();
+    progress.set_message(format!(
+        "profiling {} steps, then each layer",
+        options.total_steps()
+    ));
+    let mut done = 0usize;
+    let report = profile_train_step(options, |stage| {
+        done += 1;
+        progress.set_message(format!("{stage}: {done} done"));
+        progress.tick();
+    })
+    .map_err(flag_error)?;
+    progress.finish_and_clear();
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_profile(&report);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_profile(p: &StepProfile) {
+    println!(
+        "train step of {} on {}: batch {}, {}x{} (fastest of the timed steps)",
+        p.net, p.device, p.batch, p.height, p.width
+    );
+    println!(
+        "  step {:.1} ms = forward + loss {:.1} ms, backward {:.1} ms, Adam {:.1} ms",
+        p.step_ms(),
+        p.forward_ms,
+        p.backward_ms,
+        p.optimizer_ms
+    );
+    let (mut forward_sum, mut backward_sum) = (0.0, 0.0);
+    println!("  by operator family (layers replayed alone, x calls):");
+    println!(
+        "    {:<12} {:>10} {:>10} {:>7}",
+        "family", "fwd ms", "bwd ms", "share"
+    );
+    for family in p.families() {
+        let (forward, backward) = p.family_ms(family);
+        forward_sum += forward;
+        backward_sum += backward;
+        println!(
+            "    {family:<12} {forward:>10.1} {backward:>10.1} {:>6.1}%",
+            100.0 * (forward + backward) / p.step_ms()
+        );
+    }
+    println!(
+        "    {:<12} {:>10.1} {:>10.1} {:>6.1}%  (loss, glue, gradient sums; Adam {:.1} ms)",
+        "rest",
+        p.forward_ms - forward_sum,
+        p.backward_ms - backward_sum,
+        100.0 * (p.step_ms() - forward_sum - backward_sum) / p.step_ms(),
+        p.optimizer_ms
+    );
+    println!("  by layer (per call; calls; step total):");
+    println!(
+        "    {:<44} {:>9} {:>9} {:>5} {:>9}",
+        "layer", "fwd ms", "bwd ms", "calls", "total ms"
+    );
+    for layer in &p.layers {
+        println!(
+            "    {:<44} {:>9.2} {:>9.2} {:>5} {:>9.1}",
+            layer.label,
+            layer.forward_ms,
+            layer.backward_ms,
+            layer.calls,
+            layer.total_ms()
+        );
+    }
 }
 
 /// A size error in the words of the flags it came from; other errors as they are.
