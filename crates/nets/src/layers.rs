@@ -4,13 +4,17 @@
 
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
-use burn::nn::{BatchNorm, BatchNormConfig, PaddingConfig2d};
+use burn::nn::PaddingConfig2d;
 use burn::tensor::activation::{leaky_relu, relu};
-use burn::tensor::module::{interpolate, max_pool2d};
-use burn::tensor::ops::{InterpolateMode, InterpolateOptions, MaxPoolOptions, PadMode};
+use burn::tensor::module::max_pool2d;
+use burn::tensor::ops::MaxPoolOptions;
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
+use crate::{gather, matmul_conv, step_profile};
+
+pub use crate::batch_norm::BatchNorm;
 pub use crate::norm::GroupNorm;
 
 /// ε of every normalisation layer (PyTorch's default).
@@ -96,7 +100,8 @@ pub fn reflect_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
         Ok(y) => y,
         Err(x) => {
             let padded = reflect_pad1(x);
-            record(&label, || conv.forward(padded))
+            observe_module("conv", &label, &padded, conv, burn_or_matmul_conv);
+            record(&label, || burn_or_matmul_conv(conv, padded))
         }
     }
 }
@@ -109,9 +114,22 @@ pub fn zero_pad_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     record(&label, || {
         match crate::cpu_conv::flex::try_conv2d(conv, x, false) {
             Ok(y) => y,
-            Err(x) => conv.forward(x),
+            Err(x) => {
+                observe_module("conv", &label, &x, conv, burn_or_matmul_conv);
+                burn_or_matmul_conv(conv, x)
+            }
         }
     })
+}
+
+/// burn's convolution, or in training on burn-flex for few input taps the same one written as a
+/// matrix product ([`matmul_conv`], whose backward is much cheaper there).
+fn burn_or_matmul_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    if matmul_conv::applies(conv, &x) {
+        matmul_conv::conv2d(conv, x)
+    } else {
+        conv.forward(x)
+    }
 }
 
 /// `conv 3x3 52→24 @512x512`: how `--profile` names a convolution.
@@ -132,37 +150,78 @@ fn record<T>(label: &str, op: impl FnOnce() -> T) -> T {
     crate::cpu_conv::profile::record(|| label.to_string(), op)
 }
 
-/// Reflection padding by one pixel on every side (PyTorch's `ReflectionPad2d(1)`).
-///
-/// Built from two concatenations: burn-flex has no native pad kernel, and its generic one is
-/// several times slower than copying, which mattered for a network made of padded convolutions.
-pub fn reflect_pad1(x: Tensor<4>) -> Tensor<4> {
-    record(&op_label("reflect pad", &x), || reflect_pad1_cat(x))
+/// Registers a layer with its module for a training-step profile ([`crate::step_profile`]);
+/// the module is cloned only while one is recorded.
+fn observe_module<M>(
+    family: &'static str,
+    label: &str,
+    x: &Tensor<4>,
+    module: &M,
+    op: fn(&M, Tensor<4>) -> Tensor<4>,
+) where
+    M: Module + Clone + Send + Sync + 'static,
+{
+    step_profile::observe(
+        family,
+        || label.to_string(),
+        &[x],
+        || {
+            let module = module.clone();
+            Arc::new(move |mut inputs: Vec<Tensor<4>>| op(&module, inputs.remove(0)))
+        },
+    );
 }
 
-fn reflect_pad1_cat(x: Tensor<4>) -> Tensor<4> {
-    let [_, _, height, width] = x.dims();
-    if height < 2 || width < 2 {
-        // A reflection of a one-pixel side is undefined (PyTorch raises, burn panics): 16×16
-        // inputs reach 1×1 at the U-Net's bottom. Repeating the pixel is the only extension.
-        return x.pad((1, 1, 1, 1), PadMode::Edge);
-    }
-    let x = Tensor::cat(
-        vec![
-            x.clone().narrow(2, 1, 1),
-            x.clone(),
-            x.narrow(2, height - 2, 1),
-        ],
-        2,
+/// Registers a parameter-free layer of one input for a training-step profile.
+fn observe_op(
+    family: &'static str,
+    label: &str,
+    x: &Tensor<4>,
+    op: impl Fn(Tensor<4>) -> Tensor<4> + Send + Sync + 'static,
+) {
+    step_profile::observe(
+        family,
+        || label.to_string(),
+        &[x],
+        || Arc::new(move |mut inputs: Vec<Tensor<4>>| op(inputs.remove(0))),
     );
-    Tensor::cat(
-        vec![
-            x.clone().narrow(3, 1, 1),
-            x.clone(),
-            x.narrow(3, width - 2, 1),
-        ],
-        3,
-    )
+}
+
+/// `cat` along channels (the skip connections and the inputs' stacks), timed by
+/// `--profile` of the training step.
+pub fn concat_channels(tensors: Vec<Tensor<4>>) -> Tensor<4> {
+    step_profile::observe(
+        "cat",
+        || {
+            let channels: Vec<String> = tensors.iter().map(|t| t.dims()[1].to_string()).collect();
+            let [_, _, height, width] = tensors[0].dims();
+            format!("cat {} @{height}x{width}", channels.join("+"))
+        },
+        &tensors.iter().collect::<Vec<_>>(),
+        || Arc::new(|inputs: Vec<Tensor<4>>| Tensor::cat(inputs, 1)),
+    );
+    Tensor::cat(tensors, 1)
+}
+
+/// ReLU, timed by `--profile` of the training step.
+pub fn relu_layer(x: Tensor<4>) -> Tensor<4> {
+    observe_op("activation", &op_label("relu", &x), &x, relu);
+    relu(x)
+}
+
+/// LeakyReLU with [`LEAKY_SLOPE`], timed by `--profile` of the training step.
+pub fn leaky_relu_layer(x: Tensor<4>) -> Tensor<4> {
+    let leaky = |x| leaky_relu(x, LEAKY_SLOPE);
+    observe_op("activation", &op_label("leaky relu", &x), &x, leaky);
+    leaky(x)
+}
+
+/// Reflection padding by one pixel on every side (PyTorch's `ReflectionPad2d(1)`), as
+/// [`gather::reflect_pad1`] builds it (a side of one pixel is repeated).
+pub fn reflect_pad1(x: Tensor<4>) -> Tensor<4> {
+    let label = op_label("reflect pad", &x);
+    observe_op("pad", &label, &x, gather::reflect_pad1);
+    record(&label, || gather::reflect_pad1(x))
 }
 
 /// Two normalised `rconv`s: `rconv(i→m), N, ReLU, rconv(m→o), N, act`, the unit every U-Net
@@ -196,10 +255,10 @@ impl ConvNormPair {
     }
 
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let x = relu(self.norm1.forward(reflect_conv(&self.conv1, x)));
+        let x = relu_layer(self.norm1.forward(reflect_conv(&self.conv1, x)));
         let x = self.norm2.forward(reflect_conv(&self.conv2, x));
         if self.final_relu {
-            relu(x)
+            relu_layer(x)
         } else {
             x
         }
@@ -219,12 +278,7 @@ pub struct ResBlock {
 
 impl ResBlock {
     pub fn new(channels_in: usize, channels_out: usize, kernel: usize, device: &Device) -> Self {
-        let batch_norm = |channels| {
-            BatchNormConfig::new(channels)
-                .with_epsilon(NORM_EPSILON)
-                .with_momentum(0.1)
-                .init(device)
-        };
+        let batch_norm = |channels| BatchNorm::new(channels, device);
         Self {
             bn1: batch_norm(channels_in),
             conv1: same_conv(channels_in, channels_out, 3, device),
@@ -235,10 +289,10 @@ impl ResBlock {
     }
 
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let skip = relu(zero_pad_conv(&self.skip, x.clone()));
-        let y = leaky_relu(self.bn1.forward(x), LEAKY_SLOPE);
+        let skip = relu_layer(zero_pad_conv(&self.skip, x.clone()));
+        let y = leaky_relu_layer(batch_norm(&self.bn1, x));
         let y = zero_pad_conv(&self.conv1, y);
-        let y = leaky_relu(self.bn2.forward(y), LEAKY_SLOPE);
+        let y = leaky_relu_layer(batch_norm(&self.bn2, y));
         zero_pad_conv(&self.conv2, y) + skip
     }
 
@@ -250,9 +304,22 @@ impl ResBlock {
     }
 }
 
+/// A batch norm, timed by `--profile` of the training step.
+fn batch_norm(norm: &BatchNorm, x: Tensor<4>) -> Tensor<4> {
+    observe_module(
+        "norm",
+        &op_label("batch norm", &x),
+        &x,
+        norm,
+        BatchNorm::forward,
+    );
+    norm.forward(x)
+}
+
 /// `pool`: max-pool, kernel 3, stride 2, padding 1 (padding never wins the max).
 pub fn max_pool(x: Tensor<4>) -> Tensor<4> {
     let label = op_label("max pool", &x);
+    observe_op("pool", &label, &x, max_pool3);
     record(&label, || {
         crate::cpu_conv::flex::try_max_pool(x).unwrap_or_else(max_pool3)
     })
@@ -267,88 +334,58 @@ fn max_pool3(x: Tensor<4>) -> Tensor<4> {
     )
 }
 
-/// Bilinear resampling to `size` = `[height, width]`.
+/// Bilinear resampling to `size` = `[height, width]`: [`crate::cpu_conv`]'s kernel on
+/// burn-flex outside autodiff, [`gather::resize_bilinear`] otherwise.
 pub fn resize_bilinear(x: Tensor<4>, size: [usize; 2], align_corners: bool) -> Tensor<4> {
     match crate::cpu_conv::flex::try_resize_bilinear(x, size, align_corners) {
         Ok(y) => y,
-        Err(x) => interpolate_bilinear(x, size, align_corners),
+        Err(x) => gather::resize_bilinear(x, size, align_corners),
     }
 }
 
-/// burn's bilinear `interpolate`.
-fn interpolate_bilinear(x: Tensor<4>, size: [usize; 2], align_corners: bool) -> Tensor<4> {
-    interpolate(
-        x,
-        InterpolateOptions::new(InterpolateMode::Bilinear)
-            .with_align_corners(align_corners)
-            .with_output_size(size),
-    )
-}
-
-/// `up`: bilinear ×2.
-///
-/// With `align_corners=false` the weights are fixed, `out[2i] = ¼x[i−1] + ¾x[i]` and
-/// `out[2i+1] = ¾x[i] + ¼x[i+1]` (indices clamped), and it is computed separably that way: the
-/// same result as PyTorch's (to rounding), several times faster on burn-flex than its generic
-/// kernel. `align_corners=true` uses burn's `interpolate`.
+/// `up`: bilinear ×2 (with or without aligned corners).
 pub fn upsample2(x: Tensor<4>, align_corners: bool) -> Tensor<4> {
     let [_, _, height, width] = x.dims();
-    if align_corners {
-        let label = op_label("up x2 (align corners)", &x);
-        return record(&label, || resize_bilinear(x, [2 * height, 2 * width], true));
-    }
-    let label = op_label("up x2", &x);
-    record(&label, || {
-        crate::cpu_conv::flex::try_resize_bilinear(x, [2 * height, 2 * width], false)
-            .unwrap_or_else(|x| upsample2_dim(upsample2_dim(x, 3), 2))
-    })
-}
-
-/// Bilinear ×2 (`align_corners=false`) along `dim`.
-fn upsample2_dim(x: Tensor<4>, dim: usize) -> Tensor<4> {
-    let mut dims = x.dims();
-    let size = dims[dim];
-    let three_quarters = x.clone().mul_scalar(0.75);
-    let (previous, next) = if size > 1 {
-        let previous = Tensor::cat(
-            vec![
-                x.clone().narrow(dim, 0, 1),
-                x.clone().narrow(dim, 0, size - 1),
-            ],
-            dim,
-        );
-        let next = Tensor::cat(
-            vec![
-                x.clone().narrow(dim, 1, size - 1),
-                x.narrow(dim, size - 1, 1),
-            ],
-            dim,
-        );
-        (previous, next)
+    let size = [2 * height, 2 * width];
+    let name = if align_corners {
+        "up x2 (align corners)"
     } else {
-        (x.clone(), x)
+        "up x2"
     };
-    let even = three_quarters.clone() + previous.mul_scalar(0.25);
-    let odd = three_quarters + next.mul_scalar(0.25);
-    // Interleave: stack on a new axis right after `dim`, then merge the two.
-    let stacked: Tensor<5> = Tensor::stack(vec![even, odd], dim + 1);
-    dims[dim] = 2 * size;
-    stacked.reshape(dims)
+    let label = op_label(name, &x);
+    observe_op("resize", &label, &x, move |x| {
+        gather::resize_bilinear(x, size, align_corners)
+    });
+    record(&label, || resize_bilinear(x, size, align_corners))
 }
 
 /// `down`: bilinear ×½ with `align_corners=false` (for even sizes, the mean of each 2×2 block).
 pub fn downsample2(x: Tensor<4>) -> Tensor<4> {
     let [_, _, height, width] = x.dims();
+    let size = [height / 2, width / 2];
     let label = op_label("down x1/2", &x);
-    record(&label, || {
-        resize_bilinear(x, [height / 2, width / 2], false)
-    })
+    observe_op("resize", &label, &x, move |x| {
+        gather::resize_bilinear(x, size, false)
+    });
+    record(&label, || resize_bilinear(x, size, false))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use burn::tensor::module::interpolate;
+    use burn::tensor::ops::{InterpolateMode, InterpolateOptions, PadMode};
     use burn::tensor::Distribution;
+
+    /// burn's bilinear `interpolate`, the reference of the resizes.
+    fn interpolate_bilinear(x: Tensor<4>, size: [usize; 2], align_corners: bool) -> Tensor<4> {
+        interpolate(
+            x,
+            InterpolateOptions::new(InterpolateMode::Bilinear)
+                .with_align_corners(align_corners)
+                .with_output_size(size),
+        )
+    }
 
     fn max_abs_diff(a: Tensor<4>, b: Tensor<4>) -> f32 {
         assert_eq!(a.dims(), b.dims());
@@ -407,15 +444,64 @@ mod tests {
     }
 
     #[test]
-    fn fast_upsample_matches_interpolate() {
-        for dims in [[1, 3, 4, 6], [2, 1, 1, 3], [1, 2, 5, 1]] {
-            let x = random(dims);
-            let [_, _, h, w] = dims;
-            let expected = interpolate_bilinear(x.clone(), [2 * h, 2 * w], false);
-            assert!(max_abs_diff(upsample2(x.clone(), false), expected.clone()) < 1e-6);
-            // The burn-ops version autodiff and the GPUs run.
-            let separable = upsample2_dim(upsample2_dim(x, 3), 2);
-            assert!(max_abs_diff(separable, expected) < 1e-6);
+    fn resizes_match_interpolate_on_every_path() {
+        // Even and odd sides, ×2 and ×½ and an arbitrary size, with and without aligned
+        // corners: the flex kernel, the index-selection form autodiff and the GPUs run, and
+        // the same on an autodiff device all agree with burn's interpolate.
+        let cases: [([usize; 4], [usize; 2]); 5] = [
+            ([1, 3, 4, 6], [8, 12]),
+            ([2, 1, 1, 3], [2, 6]),
+            ([1, 2, 5, 1], [10, 2]),
+            ([1, 2, 8, 6], [4, 3]),
+            ([1, 2, 7, 9], [5, 13]),
+        ];
+        for (dims, size) in cases {
+            for align_corners in [false, true] {
+                let x = random(dims);
+                let expected = interpolate_bilinear(x.clone(), size, align_corners);
+                let kernel = resize_bilinear(x.clone(), size, align_corners);
+                let gathered = gather::resize_bilinear(x.clone(), size, align_corners);
+                let data = x.to_data();
+                let tracked = gather::resize_bilinear(
+                    Tensor::from_data(data, &Device::flex().autodiff()).require_grad(),
+                    size,
+                    align_corners,
+                );
+                for (name, y) in [
+                    ("kernel", kernel),
+                    ("gather", gathered),
+                    ("autodiff", tracked),
+                ] {
+                    let difference = max_abs_diff(y, expected.clone());
+                    assert!(
+                        difference < 1e-6,
+                        "{name} {dims:?}→{size:?} {align_corners}: {difference}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn padding_on_autodiff_matches_burn_and_its_gradient_counts_each_use() {
+        let device = Device::flex().autodiff();
+        let x =
+            Tensor::random([1, 2, 4, 5], Distribution::Normal(0.0, 1.0), &device).require_grad();
+        let padded = reflect_pad1(x.clone());
+        let expected = x.clone().pad((1, 1, 1, 1), PadMode::Reflect);
+        assert_eq!(max_abs_diff(padded.clone(), expected), 0.0);
+        // With a gradient of ones, each input pixel's gradient is the number of output pixels
+        // it feeds: 1 inside, 2 on an edge's second row/column, 4 at (1,1)-type corners.
+        let gradients = padded.backward();
+        let grad = crate::input::tensor_to_vec(x.grad(&gradients).unwrap()).unwrap();
+        let copies = |i: usize, n: usize| if i == 1 || i == n - 2 { 2.0 } else { 1.0 };
+        for (k, g) in grad.iter().enumerate() {
+            let (row, column) = ((k / 5) % 4, k % 5);
+            assert_eq!(
+                *g,
+                copies(row, 4) * copies(column, 5),
+                "pixel {row},{column}"
+            );
         }
     }
 }

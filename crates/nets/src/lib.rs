@@ -4,17 +4,21 @@
 //! bundles and complexity figures; the training losses and the frozen VGG-16 perceptual
 //! feature stack (SPEC §3).
 
+pub mod batch_norm;
 pub mod bundle;
 pub mod complexity;
 pub mod cpu_conv;
 pub mod device;
 pub mod error;
+pub mod gather;
 pub mod input;
 pub mod kind;
 pub mod layers;
 pub mod losses;
+pub mod matmul_conv;
 pub mod norm;
 pub mod spatial;
+pub mod step_profile;
 pub mod temporal;
 pub mod unet;
 pub mod vgg;

@@ -39,13 +39,34 @@ impl GroupNorm {
 
     /// `(x − mean) / sqrt(var + ε) · gamma + beta`, with the biased variance as PyTorch uses.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
+        crate::step_profile::observe(
+            "norm",
+            || {
+                let [_, channels, height, width] = x.dims();
+                format!("{} norm {channels}ch @{height}x{width}", self.kind.name())
+            },
+            &[&x],
+            || {
+                let norm = self.clone();
+                std::sync::Arc::new(move |mut inputs: Vec<Tensor<4>>| {
+                    norm.normalise(inputs.remove(0))
+                })
+            },
+        );
+        self.normalise(x)
+    }
+
+    /// The scale `gamma / sqrt(var + ε)` is formed on the small statistics tensor, so the
+    /// full-size work is four element-wise passes (centre, square, scale, shift) rather than
+    /// five, in the backward too.
+    fn normalise(&self, x: Tensor<4>) -> Tensor<4> {
         let [_, channels, _, _] = x.dims();
         let mean = self.statistic(x.clone());
         let centred = x - mean;
         let variance = self.statistic(centred.clone().square());
-        let normalised = centred / variance.add_scalar(NORM_EPSILON).sqrt();
-        normalised * self.gamma.val().reshape([1, channels, 1, 1])
-            + self.beta.val().reshape([1, channels, 1, 1])
+        let scale = self.gamma.val().reshape([1, channels, 1, 1])
+            * variance.add_scalar(NORM_EPSILON).sqrt().recip();
+        centred * scale + self.beta.val().reshape([1, channels, 1, 1])
     }
 
     /// The mean over each group, kept broadcastable: `[N, 1, 1, 1]` or `[N, C, 1, 1]`.

@@ -3,12 +3,13 @@
 
 use burn::module::Module;
 use burn::nn::conv::Conv2d;
-use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
 use crate::error::NetError;
 use crate::input::{self, PaddedFrame};
-use crate::layers::{max_pool, rconv, reflect_conv, upsample2, NormKind};
+use crate::layers::{
+    concat_channels, max_pool, rconv, reflect_conv, relu_layer, upsample2, NormKind,
+};
 use crate::unet::{UNet, UNetShape};
 
 /// Parameters of Φ (the release's count).
@@ -78,13 +79,13 @@ impl SpatialFusionNet {
     /// `s ≥ 0`, `[N,1,H,W]`, for `x = cat(inverse depth, rgb)` `[N,4,H,W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let [_, _, height, width] = x.dims();
-        let features = relu(reflect_conv(&self.pre_conv1, x));
-        let features = relu(reflect_conv(&self.pre_conv2, features));
+        let features = relu_layer(reflect_conv(&self.pre_conv1, x));
+        let features = relu_layer(reflect_conv(&self.pre_conv2, features));
         let inner = self.unet.forward(max_pool(features.clone()));
-        let y = Tensor::cat(vec![features, upsample2(inner, false)], 1);
-        let y = relu(reflect_conv(&self.head_conv1, y));
-        let y = relu(reflect_conv(&self.head_conv2, y));
-        let y = relu(reflect_conv(&self.head_conv3, y));
+        let y = concat_channels(vec![features, upsample2(inner, false)]);
+        let y = relu_layer(reflect_conv(&self.head_conv1, y));
+        let y = relu_layer(reflect_conv(&self.head_conv2, y));
+        let y = relu_layer(reflect_conv(&self.head_conv3, y));
         // The release crops to the input size; with sizes multiples of 16 this keeps everything.
         let [batch, channels, _, _] = y.dims();
         y.slice([0..batch, 0..channels, 0..height, 0..width])

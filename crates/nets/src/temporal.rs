@@ -4,13 +4,14 @@
 use crate::layers::GroupNorm;
 use burn::module::Module;
 use burn::nn::conv::Conv2d;
-use burn::tensor::activation::{relu, sigmoid};
+use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Tensor};
 
 use crate::error::NetError;
 use crate::input::{self, PaddedFrame};
 use crate::layers::{
-    downsample2, max_pool, norm, rconv, reflect_conv, upsample2, ConvNormPair, NormKind, ResBlock,
+    concat_channels, downsample2, max_pool, norm, rconv, reflect_conv, relu_layer, upsample2,
+    ConvNormPair, NormKind, ResBlock,
 };
 use crate::unet::{UNet, UNetShape};
 
@@ -117,14 +118,15 @@ impl TemporalFusionNet {
         };
         let depth_features = run_tower(
             &self.dfeats,
-            Tensor::cat(vec![prior_depth, depth.clone()], 1),
+            concat_channels(vec![prior_depth, depth.clone()]),
         );
-        let colour_features = run_tower(&self.cfeats, Tensor::cat(vec![prior_rgb, rgb.clone()], 1));
-        let x = Tensor::cat(vec![depth_features, colour_features, depth, rgb], 1);
+        let colour_features =
+            run_tower(&self.cfeats, concat_channels(vec![prior_rgb, rgb.clone()]));
+        let x = concat_channels(vec![depth_features, colour_features, depth, rgb]);
         let features = self.pre.forward(x);
         let inner = self.unet.forward(max_pool(features.clone()));
-        let y = Tensor::cat(vec![features, upsample2(inner, false)], 1);
-        let y = relu(self.post_norm.forward(reflect_conv(&self.post_conv1, y)));
+        let y = concat_channels(vec![features, upsample2(inner, false)]);
+        let y = relu_layer(self.post_norm.forward(reflect_conv(&self.post_conv1, y)));
         reflect_conv(&self.post_conv2, y)
     }
 

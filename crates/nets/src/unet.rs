@@ -7,7 +7,7 @@
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
 
-use crate::layers::{max_pool, upsample2, ConvNormPair, NormKind};
+use crate::layers::{concat_channels, max_pool, upsample2, ConvNormPair, NormKind};
 
 /// One level of the U-Net: its `pre` and `post` pairs.
 #[derive(Module, Debug)]
@@ -87,7 +87,7 @@ impl UNet {
             let features = skips.pop().expect("one skip per level");
             y = level
                 .post
-                .forward(Tensor::cat(vec![features, upsample2(y, false)], 1));
+                .forward(concat_channels(vec![features, upsample2(y, false)]));
         }
         y
     }

@@ -24,6 +24,12 @@ const SIZE: [usize; 2] = [112, 144];
 const TOLERANCE: f64 = 1e-4;
 /// Larger than the paper's rates so that one step moves the weights measurably.
 const LEARNING_RATE: f64 = 1e-3;
+/// Adam's ε. Its first step is `−lr·g/(|g| + ε)`: with the default 1e-8 that is `±lr` wherever
+/// |g| ≫ ε, so a gradient that is zero in exact arithmetic (a conv bias just before an
+/// instance or batch norm, whose per-channel shift the norm removes) is rounding noise whose
+/// sign — and so a full `±lr` step — differs between backends. With ε = 1e-3 the step is a
+/// smooth function of the gradient and noise-level gradients move nothing.
+const ADAM_EPSILON: f32 = 1e-3;
 
 fn field(channels: usize, seed: usize, low: f32, high: f32) -> Vec<f32> {
     let [height, width] = SIZE;
@@ -76,6 +82,43 @@ fn saved(save: impl FnOnce(&std::path::Path)) -> BTreeMap<String, HostTensor> {
     read_checkpoint(&path).unwrap().tensors
 }
 
+/// The worst relative difference of the updates `new − old` over the tensors that moved on
+/// flex: max |Δa − Δb| / max |Δb| per tensor; tensors whose flex update stays below 1e-3 of
+/// the learning rate (no real gradient) are skipped.
+fn worst_update_difference(
+    old: &BTreeMap<String, HostTensor>,
+    a: &BTreeMap<String, HostTensor>,
+    b: &BTreeMap<String, HostTensor>,
+) -> (f64, String) {
+    let delta = |new: &HostTensor, key: &str| -> Vec<f32> {
+        new.data
+            .iter()
+            .zip(&old[key].data)
+            .map(|(n, o)| n - o)
+            .collect()
+    };
+    a.iter()
+        .filter_map(|(key, x)| {
+            let (da, db) = (delta(x, key), delta(&b[key], key));
+            let scale = db.iter().fold(0f32, |m, v| m.max(v.abs())) as f64;
+            if scale < 1e-3 * LEARNING_RATE {
+                return None;
+            }
+            let difference = da
+                .iter()
+                .zip(&db)
+                .fold(0f32, |m, (p, q)| m.max((p - q).abs()));
+            Some((difference as f64 / scale, key.clone()))
+        })
+        .fold((0.0, String::new()), |worst, this| {
+            if this.0 > worst.0 {
+                this
+            } else {
+                worst
+            }
+        })
+}
+
 /// The worst relative difference over the tensors: max |a − b| / max |b| per tensor.
 fn worst_tensor_difference(
     a: &BTreeMap<String, HostTensor>,
@@ -116,7 +159,7 @@ fn theta_step(net: TemporalFusionNet, device: &Device) -> (f64, BTreeMap<String,
     let value = loss.clone().try_into_scalar::<f64>().unwrap();
     let grads = GradientsParams::from_grads(loss.backward(), &net);
     let net = AdamConfig::new()
-        .with_epsilon(1e-8)
+        .with_epsilon(ADAM_EPSILON)
         .init()
         .step(LEARNING_RATE, net, grads)
         .valid();
@@ -136,7 +179,7 @@ fn phi_step(net: SpatialFusionNet, device: &Device) -> (f64, BTreeMap<String, Ho
     let value = loss.clone().try_into_scalar::<f64>().unwrap();
     let grads = GradientsParams::from_grads(loss.backward(), &net);
     let net = AdamConfig::new()
-        .with_epsilon(1e-8)
+        .with_epsilon(ADAM_EPSILON)
         .init()
         .step(LEARNING_RATE, net, grads)
         .valid();
@@ -148,43 +191,63 @@ fn phi_step(net: SpatialFusionNet, device: &Device) -> (f64, BTreeMap<String, Ho
 }
 
 #[test]
-#[ignore = "burn-cubecl 0.22.1's interpolate_backward kernel panics on Θ's resizes (issue 17, open)"]
 fn a_theta_training_step_on_wgpu_matches_flex() {
     let Some(wgpu) = wgpu_device() else { return };
     let net = TemporalFusionNet::new(NormKind::Layer, &Device::flex());
+    let initial = saved(|path| {
+        net.save_safetensors(path, SafetensorsOptions::default())
+            .unwrap()
+    });
     let (loss_flex, weights_flex) = theta_step(net.clone(), &Device::flex());
     let (loss_wgpu, weights_wgpu) = theta_step(net, &wgpu);
+    let (update_difference, update_key) =
+        worst_update_difference(&initial, &weights_wgpu, &weights_flex);
     let loss_difference = relative(loss_wgpu, loss_flex);
     let (weight_difference, key) = worst_tensor_difference(&weights_wgpu, &weights_flex);
     eprintln!(
         "Θ step: loss {loss_flex:.6} (flex) vs {loss_wgpu:.6} (wgpu), relative {loss_difference:.2e}; \
-         worst weight tensor {key}: {weight_difference:.2e}"
+         worst weight tensor {key}: {weight_difference:.2e}; worst update {update_key}: \
+         {update_difference:.2e}"
     );
     assert!(loss_difference <= TOLERANCE, "Θ loss: {loss_difference}");
     assert!(
         weight_difference <= TOLERANCE,
         "Θ {key}: {weight_difference}"
     );
+    // The updates themselves (what one step changes) agree to 1e-3 of their size.
+    assert!(
+        update_difference <= 1e-3,
+        "Θ update of {update_key}: {update_difference}"
+    );
 }
 
 #[test]
-#[ignore = "loss matches (0 relative) but biases whose true gradient is 0 (before a norm) get \
-            Adam's noise-driven ±lr first step; compare only parameters with real gradients \
-            (issue 17, open)"]
 fn a_phi_training_step_on_wgpu_matches_flex() {
     let Some(wgpu) = wgpu_device() else { return };
     let net = SpatialFusionNet::new(NormKind::Instance, &Device::flex());
+    let initial = saved(|path| {
+        net.save_safetensors(path, SafetensorsOptions::default())
+            .unwrap()
+    });
     let (loss_flex, weights_flex) = phi_step(net.clone(), &Device::flex());
     let (loss_wgpu, weights_wgpu) = phi_step(net, &wgpu);
+    let (update_difference, update_key) =
+        worst_update_difference(&initial, &weights_wgpu, &weights_flex);
     let loss_difference = relative(loss_wgpu, loss_flex);
     let (weight_difference, key) = worst_tensor_difference(&weights_wgpu, &weights_flex);
     eprintln!(
         "Φ step: loss {loss_flex:.6} (flex) vs {loss_wgpu:.6} (wgpu), relative {loss_difference:.2e}; \
-         worst weight tensor {key}: {weight_difference:.2e}"
+         worst weight tensor {key}: {weight_difference:.2e}; worst update {update_key}: \
+         {update_difference:.2e}"
     );
     assert!(loss_difference <= TOLERANCE, "Φ loss: {loss_difference}");
     assert!(
         weight_difference <= TOLERANCE,
         "Φ {key}: {weight_difference}"
+    );
+    // The updates themselves (what one step changes) agree to 1e-3 of their size.
+    assert!(
+        update_difference <= 1e-3,
+        "Φ update of {update_key}: {update_difference}"
     );
 }

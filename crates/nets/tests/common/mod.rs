@@ -42,13 +42,19 @@ pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
 }
 
 /// The wgpu device, or `None` (with a note) when this machine has no wgpu adapter — Mesa's
-/// lavapipe counts as one. Initialised once per test binary.
+/// lavapipe counts as one — unless `CI` is set, where that fails. Initialised once per test
+/// binary.
 #[cfg(feature = "wgpu")]
 pub fn wgpu_device() -> Option<Device> {
     static DEVICE: std::sync::OnceLock<Option<Device>> = std::sync::OnceLock::new();
     DEVICE
         .get_or_init(|| match Device::wgpu_options().init() {
             Ok(device) => Some(device),
+            // CI installs Mesa's lavapipe for these tests: there a missing adapter is a
+            // broken set-up, not a reason to pass silently.
+            Err(error) if std::env::var_os("CI").is_some() => {
+                panic!("CI is set but wgpu found no adapter ({error}); is mesa-vulkan-drivers installed?")
+            }
             Err(error) => {
                 eprintln!("note: no wgpu adapter ({error}), skipping the wgpu tests");
                 None
