@@ -73,12 +73,16 @@ impl BatchNorm {
     fn forward_train(&self, x: Tensor<4>) -> Tensor<4> {
         let [batch, channels, height, width] = x.dims();
         let device = x.device();
+        // Per-channel operands are expanded explicitly, as in `norm.rs`: the gradient of an
+        // implicit broadcast is one multi-axis reduction, wrong on burn-wgpu at this size.
+        let dims = x.dims();
         let mean = channel_mean(x.clone());
-        let centred = x - mean.clone();
+        let centred = x - mean.clone().expand(dims);
         let variance = channel_mean(centred.clone().square());
         let scale = self.gamma.val().reshape([1, channels, 1, 1])
             * variance.clone().add_scalar(self.epsilon).sqrt().recip();
-        let output = centred * scale + self.beta.val().reshape([1, channels, 1, 1]);
+        let output = centred * scale.expand(dims)
+            + self.beta.val().reshape([1, channels, 1, 1]).expand(dims);
 
         let count = (batch * height * width) as f64;
         let unbiased = if count > 1.0 {

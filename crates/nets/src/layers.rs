@@ -127,9 +127,28 @@ pub fn zero_pad_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
 fn burn_or_matmul_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     if matmul_conv::applies(conv, &x) {
         matmul_conv::conv2d(conv, x)
-    } else {
+    } else if x.device().without_autodiff() == Device::flex() {
         conv.forward(x)
+    } else {
+        conv_with_expanded_bias(conv, x)
     }
+}
+
+/// burn's convolution without its bias, then the bias expanded explicitly. burn computes a
+/// convolution's bias gradient as one sum over N·H·W values, and burn-wgpu reduces an axis
+/// that long wrongly beyond 2¹⁸ (issue 17; `tests/wgpu_reductions.rs`) — a batch of 4 at
+/// 256×256; `expand`'s gradient sums one axis at a time.
+fn conv_with_expanded_bias(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    let Some(bias) = &conv.bias else {
+        return conv.forward(x);
+    };
+    let without_bias = Conv2d {
+        bias: None,
+        ..conv.clone()
+    };
+    let y = without_bias.forward(x);
+    let dims = y.dims();
+    y + bias.val().reshape([1, dims[1], 1, 1]).expand(dims)
 }
 
 /// `conv 3x3 52→24 @512x512`: how `--profile` names a convolution.

@@ -58,15 +58,19 @@ impl GroupNorm {
 
     /// The scale `gamma / sqrt(var + ε)` is formed on the small statistics tensor, so the
     /// full-size work is four element-wise passes (centre, square, scale, shift) rather than
-    /// five, in the backward too.
+    /// five, in the backward too. Every per-group or per-channel operand is expanded
+    /// explicitly: burn-autodiff reduces an implicit broadcast's gradient with one `sum_dims`
+    /// over all broadcast axes at once, which burn-wgpu gets wrong on large groups, while
+    /// `expand`'s backward sums one axis at a time (issue 17, `tests/wgpu_step.rs`).
     fn normalise(&self, x: Tensor<4>) -> Tensor<4> {
-        let [_, channels, _, _] = x.dims();
+        let dims = x.dims();
+        let channels = dims[1];
         let mean = self.statistic(x.clone());
-        let centred = x - mean;
+        let centred = x - mean.expand(dims);
         let variance = self.statistic(centred.clone().square());
         let scale = self.gamma.val().reshape([1, channels, 1, 1])
             * variance.add_scalar(NORM_EPSILON).sqrt().recip();
-        centred * scale + self.beta.val().reshape([1, channels, 1, 1])
+        centred * scale.expand(dims) + self.beta.val().reshape([1, channels, 1, 1]).expand(dims)
     }
 
     /// The mean over each group, kept broadcastable: `[N, 1, 1, 1]` or `[N, C, 1, 1]`.
