@@ -124,10 +124,27 @@ pub fn run(command: ModelCommand) -> anyhow::Result<ExitCode> {
 
 /// The device called `name`, with the list of compiled devices in the error.
 pub fn device_arg(name: &str) -> anyhow::Result<Device> {
-    device_by_name(name).with_context(|| {
+    let device = device_by_name(name).with_context(|| {
         format!(
             "choosing the device (this build has: {})",
             compiled_devices().join(", ")
+        )
+    })?;
+    #[cfg(feature = "wgpu")]
+    if name.trim().eq_ignore_ascii_case("wgpu") {
+        return wgpu_with_adapter();
+    }
+    Ok(device)
+}
+
+/// The wgpu device, acquired now: without an adapter burn-wgpu would panic inside its first
+/// tensor operation instead of saying what is missing.
+#[cfg(feature = "wgpu")]
+fn wgpu_with_adapter() -> anyhow::Result<Device> {
+    Device::wgpu_options().init().map_err(|error| {
+        anyhow::anyhow!(
+            "device wgpu: no wgpu adapter found ({error}); a GPU driver with Vulkan, Metal or \
+             DX12 is needed, or Mesa's software Vulkan (lavapipe, `mesa-vulkan-drivers`)"
         )
     })
 }
