@@ -9,9 +9,9 @@
 //! its calls give the step's split by operator; what the replays do not cover (the loss,
 //! element-wise glue, gradient accumulation, the optimiser) is the step's time minus their sum.
 
+use std::cell::RefCell;
 use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use burn::tensor::{Device, Distribution, Tensor};
@@ -42,12 +42,15 @@ impl std::fmt::Debug for LayerReplay {
     }
 }
 
-static ACTIVE: AtomicBool = AtomicBool::new(false);
-static REPLAYS: Mutex<BTreeMap<String, LayerReplay>> = Mutex::new(BTreeMap::new());
+// Per thread: the network code (and so every seam) runs on the thread that called the forward
+// pass, and other threads' passes — tests running side by side — must not be counted.
+thread_local! {
+    static RECORDING: RefCell<Option<BTreeMap<String, LayerReplay>>> = const { RefCell::new(None) };
+}
 
-/// Whether a recording is active (the seams build their replays only then).
+/// Whether this thread is recording (the seams build their replays only then).
 pub fn is_recording() -> bool {
-    ACTIVE.load(Ordering::Relaxed)
+    RECORDING.with(|recording| recording.borrow().is_some())
 }
 
 /// Registers a call of a layer while a recording is active: `make_op` (called only for the
@@ -64,30 +67,30 @@ pub fn observe(
     let input_dims: Vec<[usize; 4]> = inputs.iter().map(|x| x.dims()).collect();
     let label = label();
     let key = format!("{family}|{label}|{input_dims:?}");
-    let mut replays = REPLAYS.lock().unwrap_or_else(|poison| poison.into_inner());
-    replays
-        .entry(key)
-        .and_modify(|replay| replay.calls += 1)
-        .or_insert_with(|| LayerReplay {
-            label,
-            family,
-            input_dims,
-            calls: 1,
-            op: make_op(),
-        });
+    RECORDING.with(|recording| {
+        if let Some(replays) = recording.borrow_mut().as_mut() {
+            replays
+                .entry(key)
+                .and_modify(|replay| replay.calls += 1)
+                .or_insert_with(|| LayerReplay {
+                    label,
+                    family,
+                    input_dims,
+                    calls: 1,
+                    op: make_op(),
+                });
+        }
+    });
 }
 
-/// Runs `pass` with recording on and returns the distinct layers it called.
-/// Recordings do not nest.
+/// Runs `pass` with recording on (on this thread) and returns the distinct layers it called.
+/// Recordings do not nest: an inner one ends the outer.
 pub fn record<T>(pass: impl FnOnce() -> T) -> (T, Vec<LayerReplay>) {
-    REPLAYS
-        .lock()
-        .unwrap_or_else(|poison| poison.into_inner())
-        .clear();
-    ACTIVE.store(true, Ordering::Relaxed);
+    RECORDING.with(|recording| *recording.borrow_mut() = Some(BTreeMap::new()));
     let result = pass();
-    ACTIVE.store(false, Ordering::Relaxed);
-    let replays = std::mem::take(&mut *REPLAYS.lock().unwrap_or_else(|poison| poison.into_inner()));
+    let replays = RECORDING
+        .with(|recording| recording.borrow_mut().take())
+        .unwrap_or_default();
     (result, replays.into_values().collect())
 }
 
@@ -117,8 +120,8 @@ pub struct ReplayError {
     pub message: String,
 }
 
-/// Times every replay on `device` (an autodiff device): one warm-up, then the best of
-/// `repeats` of the forward and of the backward; largest step total first.
+/// Times every replay on `device` (an autodiff device): the fastest forward and the fastest
+/// backward of `repeats + 1` runs (the first warms up); largest step total first.
 pub fn replay(
     replays: &[LayerReplay],
     device: &Device,
