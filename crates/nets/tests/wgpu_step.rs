@@ -142,13 +142,19 @@ fn check_step<N: Clone>(
     let initial = saved(|path| save(&net, path));
     let (loss_flex, weights_flex) = step(net.clone(), &Device::flex());
     let (loss_wgpu, weights_wgpu) = step(net.clone(), wgpu);
-    let floor = cpu_disagreement(&initial, &weights_flex, |device| step(net, device));
     let loss_difference = relative(loss_wgpu, loss_flex);
     let update = update_difference(&initial, &weights_wgpu, &weights_flex);
+    // The (slow) ndarray step only when the strict bound is missed.
+    let floor = if update > TOLERANCE {
+        cpu_disagreement(&initial, &weights_flex, |device| step(net, device))
+    } else {
+        0.0
+    };
     let (weight_difference, key) = worst_tensor_difference(&weights_wgpu, &weights_flex);
     eprintln!(
         "{name} step: loss {loss_flex:.6} (flex) vs {loss_wgpu:.6} (wgpu), relative \
-         {loss_difference:.2e}; update wgpu vs flex {update:.2e}, ndarray vs flex {floor:.2e}; \
+         {loss_difference:.2e}; update wgpu vs flex {update:.2e}, ndarray vs flex {floor:.2e} \
+         (0: not needed); \
          worst weight tensor {key}: {weight_difference:.2e}"
     );
     assert!(
