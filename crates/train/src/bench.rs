@@ -4,8 +4,6 @@
 
 use std::time::Instant;
 
-use burn::optim::decay::WeightDecayConfig;
-use burn::optim::AdamConfig;
 use burn::tensor::TensorData;
 use burn::train::{Learner, LearnerModel, TrainStep};
 use tcod_nets::complexity::complexity;
@@ -437,11 +435,7 @@ where
     M: LearnerModel + TrainStep<Output = StepOutput>,
     <M as TrainStep>::Input: Clone,
 {
-    let mut adam = AdamConfig::new().with_epsilon(1e-8);
-    if recipe.weight_decay > 0.0 {
-        adam = adam.with_weight_decay(Some(WeightDecayConfig::new(recipe.weight_decay as f32)));
-    }
-    let mut learner = Learner::new(model, adam.init(), recipe.learning_rate);
+    let mut learner = Learner::new(model, recipe.adam().init(), recipe.learning_rate);
     let start = Instant::now();
     let loss_first = step(&mut learner, batch.clone(), device).map_err(StepError::Warmup)?;
     let warmup_ms = start.elapsed().as_secs_f64() * 1e3;

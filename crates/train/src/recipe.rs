@@ -5,6 +5,8 @@
 //! the TOML file, and unknown fields are rejected so a typo never silently falls back to a
 //! default.
 
+use burn::optim::decay::WeightDecayConfig;
+use burn::optim::AdamConfig;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use tcod_fusion::FusionConfig;
@@ -357,6 +359,17 @@ impl Recipe {
 }
 
 impl Recipe {
+    /// Adam as this recipe trains with it (ε = 1e-8, the recipe's weight decay if any): one
+    /// definition for `tcod train` and the step benchmarks.
+    pub fn adam(&self) -> AdamConfig {
+        let adam = AdamConfig::new().with_epsilon(1e-8);
+        if self.weight_decay > 0.0 {
+            adam.with_weight_decay(Some(WeightDecayConfig::new(self.weight_decay as f32)))
+        } else {
+            adam
+        }
+    }
+
     /// The sample settings of this recipe (`augment = false` keeps the crops but turns the
     /// photometric, depth-scale and flip augmentations off).
     pub fn sample_settings(&self, augment: bool) -> SampleSettings {

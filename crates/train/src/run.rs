@@ -20,8 +20,6 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use burn::data::dataloader::DataLoader;
-use burn::optim::decay::WeightDecayConfig;
-use burn::optim::AdamConfig;
 use burn::tensor::Device;
 use burn::train::checkpoint::KeepLastNCheckpoints;
 use burn::train::metric::{Adaptor, LossInput, LossMetric};
@@ -469,11 +467,7 @@ impl RunContext<'_> {
         let checkpoints = self.out.join("checkpoints");
         let checkpointer =
             |name: &str| AtomicCheckpointer::new(&checkpoints, name).map_err(io(&checkpoints));
-        let mut adam = AdamConfig::new().with_epsilon(1e-8);
-        if recipe.weight_decay > 0.0 {
-            adam = adam.with_weight_decay(Some(WeightDecayConfig::new(recipe.weight_decay as f32)));
-        }
-        let learner = Learner::new(model, adam.init(), recipe.learning_rate);
+        let learner = Learner::new(model, recipe.adam().init(), recipe.learning_rate);
         let train_loader: Arc<dyn DataLoader<O>> = Arc::new(train_loader);
         let valid_loader: Arc<dyn DataLoader<O>> = Arc::new(valid_loader);
         let mut training = SupervisedTraining::new(self.out, train_loader, valid_loader)

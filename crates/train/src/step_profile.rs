@@ -5,8 +5,7 @@
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::optim::decay::WeightDecayConfig;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::GradientsParams;
 use tcod_nets::losses::{aleatoric, temporal_loss_terms};
 use tcod_nets::step_profile::{self, LayerReplay, LayerStepTime};
 use tcod_nets::{Device, NormKind, SpatialFusionNet, TemporalFusionNet, Tensor};
@@ -168,12 +167,7 @@ fn time_passes<M>(
 where
     M: Module,
 {
-    // Adam as `tcod train` configures it for the recipe (and as `bench train` times it).
-    let mut adam = AdamConfig::new().with_epsilon(1e-8);
-    if recipe.weight_decay > 0.0 {
-        adam = adam.with_weight_decay(Some(WeightDecayConfig::new(recipe.weight_decay as f32)));
-    }
-    let mut adam = adam.init();
+    let mut adam = recipe.adam().init();
     let sync = || device.sync().map_err(|e| e.to_string());
     let mut best = PassTimes {
         forward_ms: f64::INFINITY,
