@@ -73,8 +73,8 @@ impl BatchNorm {
     fn forward_train(&self, x: Tensor<4>) -> Tensor<4> {
         let [batch, channels, height, width] = x.dims();
         let device = x.device();
-        // Per-channel operands are expanded explicitly, as in `norm.rs`: the gradient of an
-        // implicit broadcast is one multi-axis reduction, wrong on burn-wgpu at this size.
+        // Per-channel operands are expanded explicitly, as in `norm.rs`, so their gradients
+        // are reduced one axis at a time.
         let dims = x.dims();
         let mean = channel_mean(x.clone());
         let centred = x - mean.clone().expand(dims);

@@ -136,8 +136,9 @@ fn burn_or_matmul_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
 
 /// burn's convolution without its bias, then the bias expanded explicitly. burn computes a
 /// convolution's bias gradient as one sum over N·H·W values, and burn-wgpu reduces an axis
-/// that long wrongly beyond 2¹⁸ (issue 17; `tests/wgpu_reductions.rs`) — a batch of 4 at
-/// 256×256; `expand`'s gradient sums one axis at a time.
+/// that long wrongly beyond 2¹⁸ (issue 17; `tests/wgpu_reductions.rs` measured the bias
+/// gradient 6 % off over 4×256×272 values) — a batch of 4 at 256×256; `expand`'s gradient
+/// sums one axis at a time.
 fn conv_with_expanded_bias(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     let Some(bias) = &conv.bias else {
         return conv.forward(x);

@@ -59,9 +59,9 @@ impl GroupNorm {
     /// The scale `gamma / sqrt(var + ε)` is formed on the small statistics tensor, so the
     /// full-size work is four element-wise passes (centre, square, scale, shift) rather than
     /// five, in the backward too. Every per-group or per-channel operand is expanded
-    /// explicitly: burn-autodiff reduces an implicit broadcast's gradient with one `sum_dims`
-    /// over all broadcast axes at once, which burn-wgpu gets wrong on large groups, while
-    /// `expand`'s backward sums one axis at a time (issue 17, `tests/wgpu_step.rs`).
+    /// explicitly, so its gradient is reduced one axis at a time (`expand`'s backward) rather
+    /// than by one multi-axis `sum_dims` (an implicit broadcast's): the one-axis form is the
+    /// one `tests/wgpu_reductions.rs` covers on wgpu (issue 17).
     fn normalise(&self, x: Tensor<4>) -> Tensor<4> {
         let dims = x.dims();
         let channels = dims[1];

@@ -255,3 +255,77 @@ fn batch_norm_statistics_in_training_are_right() {
         }
     }
 }
+
+/// Σ over N, H and W of `seed`, per channel, in f64: the gradient of a per-channel parameter
+/// broadcast over `[N, C, H, W]` when the output's gradient is `seed`.
+fn channel_sums64(seed: &[f32], dims: [usize; 4]) -> Vec<f64> {
+    let [batch, channels, height, width] = dims;
+    let plane = height * width;
+    (0..channels)
+        .map(|c| {
+            (0..batch)
+                .map(|n| {
+                    let start = (n * channels + c) * plane;
+                    seed[start..start + plane]
+                        .iter()
+                        .map(|&v| v as f64)
+                        .sum::<f64>()
+                })
+                .sum()
+        })
+        .collect()
+}
+
+/// The gradient of a per-channel parameter over N·H·W > 2¹⁸ values, as the networks' norms
+/// and biases produce it in training: an implicit broadcast (burn-autodiff reduces its gradient
+/// with one multi-axis `sum_dims`), an explicit `expand` (one axis at a time, what
+/// `tcod_nets::norm` and `batch_norm` use), and a convolution's own bias (burn sums N·H·W in
+/// one axis; off flex `tcod_nets::layers` adds conv biases by `expand`).
+#[test]
+fn per_channel_parameter_gradients_over_more_than_2_18_values() {
+    let Some(device) = wgpu_device() else { return };
+    let device = device.autodiff();
+    let dims = [4, 2, 256, 272]; // 278,528 values per channel
+    let seed_data = values(dims.iter().product(), 11);
+    let expected = channel_sums64(&seed_data, dims);
+    let seed = Tensor::<4>::from_data(TensorData::new(seed_data, dims), &device);
+    let x = Tensor::<4>::zeros(dims, &device);
+    let gradient_of = |bias: Tensor<1>, output: Tensor<4>| {
+        let grads = (output * seed.clone()).sum().backward();
+        host(bias.grad(&grads).expect("bias gradient"))
+    };
+
+    let bias = Tensor::<1>::zeros([2], &device).require_grad();
+    let implicit = gradient_of(bias.clone(), x.clone() + bias.clone().reshape([1, 2, 1, 1]));
+    let bias = Tensor::<1>::zeros([2], &device).require_grad();
+    let expanded = gradient_of(
+        bias.clone(),
+        x.clone() + bias.clone().reshape([1, 2, 1, 1]).expand(dims),
+    );
+    let conv = burn::nn::conv::Conv2dConfig::new([2, 2], [1, 1]).init(&device);
+    let conv_bias = conv.bias.clone().unwrap().val();
+    let convolved = gradient_of(conv_bias, conv.forward(x));
+
+    let (implicit, expanded, convolved) = (
+        max_relative(&implicit, &expected),
+        max_relative(&expanded, &expected),
+        max_relative(&convolved, &expected),
+    );
+    eprintln!(
+        "per-channel gradient over {} values: implicit broadcast {implicit:.2e}, expand \
+         {expanded:.2e}, conv bias {convolved:.2e}",
+        dims[0] * dims[2] * dims[3]
+    );
+    // Measured on lavapipe: implicit 2.1e-7, expand 3.6e-8, conv bias 5.9e-2.
+    assert!(expanded <= TOLERANCE, "expand's gradient: {expanded}");
+    assert!(
+        implicit <= TOLERANCE,
+        "the implicit broadcast's gradient: {implicit}"
+    );
+    assert!(
+        convolved > TOLERANCE,
+        "burn's conv bias gradient is right over {} values now ({convolved:.1e}): \
+         tcod_nets::layers can add conv biases through burn's conv again",
+        dims[0] * dims[2] * dims[3]
+    );
+}
