@@ -60,8 +60,9 @@ impl GroupNorm {
     /// full-size work is four element-wise passes (centre, square, scale, shift) rather than
     /// five, in the backward too. Every per-group or per-channel operand is expanded
     /// explicitly, so its gradient is reduced one axis at a time (`expand`'s backward) rather
-    /// than by one multi-axis `sum_dims` (an implicit broadcast's): the one-axis form is the
-    /// one `tests/wgpu_reductions.rs` covers on wgpu (issue 17).
+    /// than by one multi-axis `sum_dims` (an implicit broadcast's), which burn-wgpu gets wrong
+    /// over a layer norm's C·H·W (issue 17; `tests/wgpu_reductions.rs` measures it, and
+    /// `tests/wgpu_backward.rs` fails without the expansion: 8.4e-4 at 24×112×144).
     fn normalise(&self, x: Tensor<4>) -> Tensor<4> {
         let dims = x.dims();
         let channels = dims[1];

@@ -306,6 +306,27 @@ fn per_channel_parameter_gradients_over_more_than_2_18_values() {
     let conv_bias = conv.bias.clone().unwrap().val();
     let convolved = gradient_of(conv_bias, conv.forward(x));
 
+    // A per-sample statistic broadcast over C·H·W (a layer norm's mean): 2 × 24·112·144.
+    let sample_dims = [2, 24, 112, 144];
+    let sample_seed_data = values(sample_dims.iter().product(), 13);
+    let per_sample: Vec<f64> = sample_seed_data
+        .chunks(24 * 112 * 144)
+        .map(|chunk| chunk.iter().map(|&v| v as f64).sum())
+        .collect();
+    let sample_seed =
+        Tensor::<4>::from_data(TensorData::new(sample_seed_data, sample_dims), &device);
+    let statistic = Tensor::<1>::zeros([2], &device).require_grad();
+    let broadcast =
+        Tensor::<4>::zeros(sample_dims, &device) + statistic.clone().reshape([2, 1, 1, 1]);
+    let grads = (broadcast * sample_seed).sum().backward();
+    let sample_broadcast = max_relative(&host(statistic.grad(&grads).unwrap()), &per_sample);
+    eprintln!("per-sample statistic broadcast over 387,072 values: {sample_broadcast:.2e}");
+    assert!(
+        sample_broadcast > TOLERANCE,
+        "an implicit broadcast's gradient over C·H·W is right on wgpu now ({sample_broadcast:.1e}): \
+         tcod_nets::norm need not expand its statistics"
+    );
+
     let (implicit, expanded, convolved) = (
         max_relative(&implicit, &expected),
         max_relative(&expanded, &expected),
@@ -316,7 +337,7 @@ fn per_channel_parameter_gradients_over_more_than_2_18_values() {
          {expanded:.2e}, conv bias {convolved:.2e}",
         dims[0] * dims[2] * dims[3]
     );
-    // Measured on lavapipe: implicit 2.1e-7, expand 3.6e-8, conv bias 5.9e-2.
+    // Measured on lavapipe: implicit (over N, H, W) 2.1e-7, expand 3.6e-8, conv bias 5.9e-2.
     assert!(expanded <= TOLERANCE, "expand's gradient: {expanded}");
     assert!(
         implicit <= TOLERANCE,
