@@ -225,14 +225,19 @@ pub fn concat_channels(tensors: Vec<Tensor<4>>) -> Tensor<4> {
 
 /// ReLU, timed by `--profile` of the training step.
 pub fn relu_layer(x: Tensor<4>) -> Tensor<4> {
-    observe_op("activation", &op_label("relu", &x), &x, relu);
+    // The label is built only while recording: activations run after every convolution.
+    if step_profile::is_recording() {
+        observe_op("activation", &op_label("relu", &x), &x, relu);
+    }
     relu(x)
 }
 
 /// LeakyReLU with [`LEAKY_SLOPE`], timed by `--profile` of the training step.
 pub fn leaky_relu_layer(x: Tensor<4>) -> Tensor<4> {
     let leaky = |x| leaky_relu(x, LEAKY_SLOPE);
-    observe_op("activation", &op_label("leaky relu", &x), &x, leaky);
+    if step_profile::is_recording() {
+        observe_op("activation", &op_label("leaky relu", &x), &x, leaky);
+    }
     leaky(x)
 }
 
@@ -326,13 +331,10 @@ impl ResBlock {
 
 /// A batch norm, timed by `--profile` of the training step.
 fn batch_norm(norm: &BatchNorm, x: Tensor<4>) -> Tensor<4> {
-    observe_module(
-        "norm",
-        &op_label("batch norm", &x),
-        &x,
-        norm,
-        BatchNorm::forward,
-    );
+    if step_profile::is_recording() {
+        let label = op_label("batch norm", &x);
+        observe_module("norm", &label, &x, norm, BatchNorm::forward);
+    }
     norm.forward(x)
 }
 

@@ -161,7 +161,8 @@ fn check_step<N: Clone>(
         loss_difference <= TOLERANCE,
         "{name} loss: {loss_difference}"
     );
-    let allowed = TOLERANCE.max(3.0 * floor);
+    // Never looser than 5e-2 of the step, however far the CPU backends drift apart.
+    let allowed = TOLERANCE.max(3.0 * floor).min(5e-2);
     assert!(
         update <= allowed,
         "{name} update differs by {update:.2e} (allowed {allowed:.2e})"
