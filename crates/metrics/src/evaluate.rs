@@ -3,13 +3,16 @@
 //! Frames are read one at a time through a [`FrameSource`] (so long sequences never sit in
 //! memory at once), aligned to the ground truth if asked, and scored pair by pair. OPW and RTC
 //! use the source's ground-truth flow when it has one for every pair, else TV-L1 on the colour
-//! frames; TCM always uses TV-L1 between depth maps. The [`Report`] says which was used.
+//! frames; TCM always uses TV-L1 between depth maps. The [`Report`] says which was used. TAE
+//! ([`crate::tae`]) fits its own alignment over the whole sequence, so it takes a second pass
+//! over the frames once the first has fitted it.
 
 use crate::align::{align_to_truth, AlignError, Alignment};
 use crate::masks::DepthLimits;
 use crate::optical_flow::{estimate_flow, to_grey, FlowError, TvL1Params, METHOD};
 use crate::spatial::SpatialAccumulator;
 use crate::ssim::SsimError;
+use crate::tae::{tae_over_pairs, TaeFitAccumulator};
 use crate::temporal::{
     depth_pair_as_intensity, mean_over_pairs, pose_induced_flow, temporal_change_consistency,
     temporal_motion_consistency, warp_consistency,
@@ -150,6 +153,10 @@ pub struct Report {
     pub d1: f64,
     pub d2: f64,
     pub d3: f64,
+    /// Video Depth Anything's temporal alignment error (percent; see [`crate::tae`]), with its
+    /// own sequence-wide alignment; `None` when some frame pair has nothing to compare.
+    #[serde(default)]
+    pub tae: Option<f64>,
     /// "ground-truth" or "estimated (TV-L1)": the flow OPW and RTC warp along.
     pub flow_source: String,
     /// The flow estimator TCM runs between depth maps.
@@ -161,7 +168,7 @@ pub struct Report {
 }
 
 /// The metric names in table order, with whether higher is better.
-pub const METRICS: [(&str, bool); 12] = [
+pub const METRICS: [(&str, bool); 13] = [
     ("opw", false),
     ("sc", false),
     ("rtc", true),
@@ -174,12 +181,15 @@ pub const METRICS: [(&str, bool); 12] = [
     ("d1", true),
     ("d2", true),
     ("d3", true),
+    ("tae", false),
 ];
 
 impl Report {
-    /// The value of a metric by its key in [`METRICS`].
+    /// The value of a metric by its key in [`METRICS`]; `None` for an unknown key or an
+    /// undefined TAE.
     pub fn metric(&self, key: &str) -> Option<f64> {
         Some(match key {
+            "tae" => return self.tae,
             "opw" => self.opw,
             "sc" => self.sc,
             "rtc" => self.rtc,
@@ -288,15 +298,19 @@ pub fn evaluate(
     let limits = &options.limits;
     let mut spatial = SpatialAccumulator::new();
     let (mut opw, mut rtc, mut sc, mut tcc, mut tcm) = (vec![], vec![], vec![], vec![], vec![]);
+    let mut tae_fit = TaeFitAccumulator::default();
     let first = source.frame(0)?;
     let size = first.colour.size();
+    tae_fit.add_frame(&first.prediction, &first.truth, limits);
     let mut previous = prepare(first, size, options)?;
     let mut coverage = Coverage::default();
     coverage.add(&previous.frame, limits);
     spatial.add_frame(&previous.frame.prediction, &previous.frame.truth, limits);
     progress(1, n);
     for index in 1..n {
-        let current = prepare(source.frame(index)?, size, options)?;
+        let frame = source.frame(index)?;
+        tae_fit.add_frame(&frame.prediction, &frame.truth, limits);
+        let current = prepare(frame, size, options)?;
         let (a, b) = (&previous.frame, &current.frame);
         let pair = format!("{}→{}", a.name, b.name);
         let flow_error = |error| EvalError::Flow {
@@ -361,6 +375,10 @@ pub fn evaluate(
         progress(index + 1, n);
     }
     let spatial = spatial.finish().ok_or(EvalError::NoValidPixels)?;
+    let tae = match tae_fit.finish(limits) {
+        Some(fit) => tae_over_pairs(source, &fit)?,
+        None => None,
+    };
     let empty = |metric| EvalError::EmptyMask { metric };
     Ok(Report {
         frames: n,
@@ -380,6 +398,7 @@ pub fn evaluate(
         d1: spatial.d1,
         d2: spatial.d2,
         d3: spatial.d3,
+        tae,
         flow_source: if use_truth_flow {
             "ground-truth".into()
         } else {

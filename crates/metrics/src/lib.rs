@@ -1,6 +1,7 @@
 //! The paper's evaluation (§4.4, SPEC §5): temporal metrics (OPW, SC, RTC, TCC, TCM), spatial
-//! metrics (RAE, RMS, RMS(log), δ1–3, SD(L1)), their masks, SSIM, per-frame alignment of
-//! monocular predictions, a classical dense optical flow, sequence-level reports and EPI pictures.
+//! metrics (RAE, RMS, RMS(log), δ1–3, SD(L1)), Video Depth Anything's TAE, their masks, SSIM,
+//! per-frame alignment of monocular predictions, a classical dense optical flow, sequence-level
+//! reports and EPI pictures.
 
 pub mod align;
 pub mod epi;
@@ -11,4 +12,5 @@ pub mod source;
 pub mod spatial;
 pub mod ssim;
 pub mod table;
+pub mod tae;
 pub mod temporal;

@@ -19,6 +19,12 @@ pub fn percentage_change(value: f64, base: f64) -> Option<f64> {
     (base != 0.0).then(|| 100.0 * (value - base) / base.abs())
 }
 
+/// The percentage change of metric `key` against `base`; `None` when either is undefined (an
+/// undefined TAE) or the base is 0.
+fn change(report: &Report, base: &Report, key: &str) -> Option<f64> {
+    percentage_change(report.metric(key)?, base.metric(key)?)
+}
+
 /// The header label of a metric, with its direction.
 fn label(key: &str, higher_is_better: bool) -> String {
     let name = match key {
@@ -51,16 +57,17 @@ pub fn format_table(reports: &[NamedReport]) -> String {
     for (i, named) in reports.iter().enumerate() {
         let _ = write!(out, "{:<name_width$}", named.name);
         for (key, _) in METRICS {
-            let value = named.report.metric(key).expect("METRICS keys are metrics");
-            let _ = write!(out, "{:>column$}", format!("{value:.4}"));
+            let text = named
+                .report
+                .metric(key)
+                .map_or("n/a".to_string(), |value| format!("{value:.4}"));
+            let _ = write!(out, "{text:>column$}");
         }
         out.push('\n');
         if let (Some(base), true) = (base, i > 0) {
             let _ = write!(out, "{:<name_width$}", "  change");
             for (key, _) in METRICS {
-                let value = named.report.metric(key).expect("METRICS keys are metrics");
-                let base = base.report.metric(key).expect("METRICS keys are metrics");
-                let text = percentage_change(value, base)
+                let text = change(&named.report, &base.report, key)
                     .map_or("n/a".to_string(), |p| format!("{p:+.1}%"));
                 let _ = write!(out, "{text:>column$}");
             }
@@ -119,7 +126,7 @@ pub fn format_csv(reports: &[NamedReport]) -> String {
         row.extend(
             METRICS
                 .iter()
-                .map(|(k, _)| format!("{}", r.metric(k).expect("a metric"))),
+                .map(|(k, _)| r.metric(k).map_or(String::new(), |v| format!("{v}"))),
         );
         row.extend([
             quote(&r.flow_source),
@@ -129,13 +136,11 @@ pub fn format_csv(reports: &[NamedReport]) -> String {
         row.push(r.max_depth.map_or(String::new(), |m| m.to_string()));
         if compare {
             let base = &reports[0].report;
-            row.extend(METRICS.iter().map(|(k, _)| {
-                percentage_change(
-                    r.metric(k).expect("a metric"),
-                    base.metric(k).expect("a metric"),
-                )
-                .map_or(String::new(), |p| format!("{p}"))
-            }));
+            row.extend(
+                METRICS
+                    .iter()
+                    .map(|(k, _)| change(r, base, k).map_or(String::new(), |p| format!("{p}"))),
+            );
         }
         out.push_str(&row.join(","));
         out.push('\n');
@@ -157,13 +162,7 @@ pub fn format_json(reports: &[NamedReport]) -> serde_json::Result<String> {
             if i > 0 {
                 let change: BTreeMap<&str, Option<f64>> = METRICS
                     .iter()
-                    .map(|(k, _)| {
-                        let v = named.report.metric(k).expect("a metric");
-                        (
-                            *k,
-                            percentage_change(v, reports[0].report.metric(k).expect("a metric")),
-                        )
-                    })
+                    .map(|(k, _)| (*k, change(&named.report, &reports[0].report, k)))
                     .collect();
                 value["change_pct"] = serde_json::to_value(change)?;
             }
@@ -195,6 +194,7 @@ mod tests {
             d1: 0.9,
             d2: 0.95,
             d3: 1.0,
+            tae: (opw < 0.15).then_some(1.5),
             flow_source: "ground-truth".into(),
             tcm_flow: "TV-L1".into(),
             alignment: "none".into(),
@@ -246,5 +246,14 @@ mod tests {
         assert_eq!(list[1]["change_pct"]["opw"], -50.0);
         assert_eq!(list[1]["change_pct"]["rae"], serde_json::Value::Null);
         assert!(list[0].get("change_pct").is_none());
+        // An undefined TAE is null in JSON, empty in CSV and n/a in the table, and so is its
+        // change.
+        assert_eq!(list[0]["tae"], serde_json::Value::Null);
+        assert_eq!(list[1]["tae"], 1.5);
+        assert_eq!(list[1]["change_pct"]["tae"], serde_json::Value::Null);
+        let tae = header.iter().position(|h| *h == "tae").unwrap();
+        assert_eq!(lines[1].split(',').nth(tae), Some(""));
+        assert_eq!(lines[2].split(',').nth(tae + 1), Some("1.5"));
+        assert!(format_table(&two()).contains("TAE↓"));
     }
 }
