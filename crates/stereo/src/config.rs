@@ -1,0 +1,154 @@
+//! The matcher's settings, one struct with the defaults documented beside each field. Costs
+//! are census Hamming distances (0–24 for 5×5, 0–48 for 7×7), so P1 and P2 are in those units.
+
+use crate::error::StereoError;
+
+/// Which aggregation paths run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Paths {
+    /// Left→right, right→left and the two downward diagonals, in one top-down pass that keeps
+    /// only a few rows of costs (the fast mode).
+    Four,
+    /// The four above and the four diagonals (Hirschmüller's 8 paths).
+    Eight,
+}
+
+/// The census window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Census {
+    /// 5×5: 24 comparisons per pixel.
+    Five,
+    /// 7×7: 48 comparisons per pixel.
+    Seven,
+}
+
+impl Census {
+    /// Half the window side.
+    pub fn radius(self) -> usize {
+        match self {
+            Census::Five => 2,
+            Census::Seven => 3,
+        }
+    }
+
+    /// The largest matching cost (every comparison differs).
+    pub fn max_cost(self) -> u16 {
+        let side = 2 * self.radius() + 1;
+        (side * side - 1) as u16
+    }
+}
+
+/// Every parameter of the semi-global matcher.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Config {
+    /// Disparities searched: `0 ≤ d < max_disparity` (OpenCV's `numDisparities`). Default 64.
+    pub max_disparity: usize,
+    /// Census window of the matching cost. Default 7×7.
+    pub census: Census,
+    /// Aggregation paths. Default 8.
+    pub paths: Paths,
+    /// Penalty of a ±1 disparity step between neighbours along a path. Default 6.
+    pub p1: u16,
+    /// Penalty of a larger jump on a flat intensity (at most 4000). Default 96.
+    pub p2: u16,
+    /// Intensity step (0–255) across which P2 halves: `P2' = max(P1, P2·s / (s + |ΔI|))`, so
+    /// disparity may jump more cheaply at image edges. 0 keeps P2 constant. Default 16.
+    pub p2_intensity_scale: u16,
+    /// A pixel is kept only if its best aggregated cost beats every cost more than 1 px away by
+    /// this percentage (OpenCV's `uniquenessRatio`). Default 5.
+    pub uniqueness: u16,
+    /// Largest difference, px, between the left disparity and the right image's disparity at the
+    /// matched pixel; larger is marked invalid (occlusions, mismatches). `None` turns the
+    /// left–right check off. Default 1.
+    pub lr_max_diff: Option<u16>,
+    /// Parabola fit through the best cost and its neighbours. Default on.
+    pub subpixel: bool,
+    /// Connected regions (4-neighbours within `speckle_max_diff`) smaller than this many pixels
+    /// are marked invalid; 0 turns it off. Default 100.
+    pub speckle_size: usize,
+    /// Largest disparity difference, px, between neighbours of one speckle region. Default 1.
+    pub speckle_max_diff: f32,
+    /// Radius of the median over valid neighbours (1 = 3×3; 0 turns it off). Default 1.
+    pub median_radius: usize,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            max_disparity: 64,
+            census: Census::Seven,
+            paths: Paths::Eight,
+            p1: 6,
+            p2: 96,
+            p2_intensity_scale: 16,
+            uniqueness: 5,
+            lr_max_diff: Some(1),
+            subpixel: true,
+            speckle_size: 100,
+            speckle_max_diff: 1.0,
+            median_radius: 1,
+        }
+    }
+}
+
+/// Largest supported disparity range (costs index disparities in u16 arithmetic).
+pub const MAX_DISPARITY_RANGE: usize = 1024;
+
+impl Config {
+    /// The defaults with `max_disparity` set.
+    pub fn with_max_disparity(max_disparity: usize) -> Self {
+        Self {
+            max_disparity,
+            ..Self::default()
+        }
+    }
+
+    /// Refuses settings the matcher cannot honour, naming the setting.
+    pub fn validate(&self) -> Result<(), StereoError> {
+        if self.max_disparity == 0 {
+            return Err(StereoError::EmptyDisparityRange);
+        }
+        if self.max_disparity > MAX_DISPARITY_RANGE {
+            return Err(StereoError::DisparityRangeTooLarge(self.max_disparity));
+        }
+        let setting = |name, value: String, why| Err(StereoError::Setting { name, value, why });
+        if self.p2 > 4000 {
+            return setting("p2", self.p2.to_string(), "at most 4000");
+        }
+        if self.p1 > self.p2 {
+            return setting("p1", self.p1.to_string(), "must not exceed p2");
+        }
+        if self.uniqueness >= 100 {
+            return setting(
+                "uniqueness",
+                self.uniqueness.to_string(),
+                "a percentage below 100",
+            );
+        }
+        if !(self.speckle_max_diff.is_finite() && self.speckle_max_diff >= 0.0) {
+            return setting(
+                "speckle_max_diff",
+                self.speckle_max_diff.to_string(),
+                "a finite, non-negative number of pixels",
+            );
+        }
+        if self.median_radius > 3 {
+            return setting("median_radius", self.median_radius.to_string(), "0 to 3");
+        }
+        Ok(())
+    }
+
+    /// The per-path P2 for every intensity step 0–255 (the adaptive penalty as a table, so the
+    /// aggregation loop does no division).
+    pub(crate) fn p2_table(&self) -> [u16; 256] {
+        let mut table = [self.p2; 256];
+        if self.p2_intensity_scale > 0 {
+            let scale = self.p2_intensity_scale as u32;
+            for (step, p2) in table.iter_mut().enumerate() {
+                let adapted = (self.p2 as u32 * scale) / (scale + step as u32);
+                *p2 = (adapted as u16).max(self.p1);
+            }
+        }
+        table
+    }
+}

@@ -1,0 +1,155 @@
+//! Semi-global stereo matching (Hirschmüller 2008) for rectified pairs: the left and right
+//! images of one camera rig, rows aligned, so the match of left pixel (x, y) is right pixel
+//! (x − d, y) with disparity d ≥ 0. The steps, one module each:
+//!
+//! 1. [`census`]: each image becomes census bit strings (5×5 or 7×7 window);
+//! 2. [`cost`]: the cost volume, Hamming distances in bytes for `0 ≤ d < max_disparity`;
+//! 3. [`aggregate`]: path costs along 4 or 8 directions with P1 and an intensity-adaptive P2,
+//!    summed in u16;
+//! 4. [`select`]: winner-take-all, uniqueness, sub-pixel parabola, left–right check;
+//! 5. [`refine`]: speckle removal and a median over valid neighbours;
+//! 6. [`depth`]: disparity → z-depth `f·B/d`.
+//!
+//! Every step is parallel (rayon) over parts fixed by the image alone, and every cost is an
+//! integer, so the output has the same bits whatever the thread count or instruction set
+//! ([`Isa`]). Invalid disparity is 0. Buffers are per image, row or strip, never per pixel.
+
+mod aggregate;
+pub mod census;
+pub mod config;
+pub mod cost;
+pub mod depth;
+pub mod error;
+mod isa;
+mod pipeline;
+pub mod refine;
+pub mod score;
+mod select;
+pub mod synthetic;
+
+pub use census::{gray_from_f32, gray_from_u8, GrayImage};
+pub use config::{Census, Config, Paths, MAX_DISPARITY_RANGE};
+pub use depth::{depth_to_disparity, disparity_range_for, disparity_to_depth};
+pub use error::StereoError;
+pub use isa::Isa;
+pub use score::{score, Scores};
+
+use tcod_geometry::Image;
+
+/// Gray levels of one side of the pair, checking it can be matched.
+fn prepare(image: &Image<u8>, which: &'static str) -> Result<GrayImage, StereoError> {
+    let (width, height) = image.size();
+    if width == 0 || height == 0 {
+        return Err(StereoError::EmptyImage {
+            which,
+            width,
+            height,
+        });
+    }
+    gray_from_u8(image).ok_or(StereoError::Channels {
+        which,
+        channels: image.channels(),
+    })
+}
+
+/// The left image's disparity, px (0 = invalid), of a rectified 8-bit pair with 1 or 3 channels,
+/// on the widest instruction set this CPU has.
+pub fn match_pair(
+    left: &Image<u8>,
+    right: &Image<u8>,
+    config: &Config,
+) -> Result<Image<f32>, StereoError> {
+    Matcher::new(config.clone()).match_pair(left, right)
+}
+
+/// [`match_pair`] on a given instruction set (one the CPU lacks runs portable).
+pub fn match_pair_with(
+    isa: Isa,
+    left: &Image<u8>,
+    right: &Image<u8>,
+    config: &Config,
+) -> Result<Image<f32>, StereoError> {
+    Matcher::with_isa(config.clone(), isa).match_pair(left, right)
+}
+
+/// A matcher for many pairs: one configuration, and its volumes kept from pair to pair.
+pub struct Matcher {
+    config: Config,
+    isa: Isa,
+    buffers: pipeline::Buffers,
+}
+
+impl Matcher {
+    /// A matcher on the widest instruction set this CPU has.
+    pub fn new(config: Config) -> Self {
+        Self::with_isa(config, Isa::detect())
+    }
+
+    /// A matcher on `isa` (one the CPU lacks runs portable).
+    pub fn with_isa(config: Config, isa: Isa) -> Self {
+        Self {
+            config,
+            isa,
+            buffers: pipeline::Buffers::default(),
+        }
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// The left image's disparity, px (0 = invalid), of a rectified 8-bit pair with 1 or 3
+    /// channels.
+    pub fn match_pair(
+        &mut self,
+        left: &Image<u8>,
+        right: &Image<u8>,
+    ) -> Result<Image<f32>, StereoError> {
+        let (config, isa) = (&self.config, self.isa);
+        config.validate()?;
+        if left.size() != right.size() {
+            return Err(StereoError::SizeMismatch {
+                left_width: left.width(),
+                left_height: left.height(),
+                right_width: right.width(),
+                right_height: right.height(),
+            });
+        }
+        let left = prepare(left, "left")?;
+        let right = prepare(right, "right")?;
+        let (width, height) = left.size();
+        let left_census = census::census_transform(isa, &left, config.census);
+        let right_census = census::census_transform(isa, &right, config.census);
+        let p2_by_step = config.p2_table();
+        let inputs = pipeline::Inputs {
+            isa,
+            left_census: &left_census,
+            right_census: &right_census,
+            intensity: left.data(),
+            width,
+            height,
+            disparities: config.max_disparity,
+            max_cost: config.census.max_cost() as u8,
+            penalties: aggregate::Penalties {
+                p1: config.p1,
+                p2_by_step: &p2_by_step,
+            },
+            selection: select::Selection {
+                disparities: config.max_disparity,
+                uniqueness: config.uniqueness,
+                subpixel: config.subpixel,
+                lr_max_diff: config.lr_max_diff,
+            },
+        };
+        let mut disparity = pipeline::run(&inputs, config.paths, &mut self.buffers);
+        refine::remove_speckles(
+            &mut disparity,
+            width,
+            config.speckle_size,
+            config.speckle_max_diff,
+        );
+        let disparity = refine::median_filter(&disparity, width, config.median_radius);
+        Ok(Image::from_vec(width, height, 1, disparity).expect("one value per pixel"))
+    }
+}
