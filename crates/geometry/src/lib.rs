@@ -1,5 +1,6 @@
 //! Geometry for tcod: cameras and conventions, projection, sampling, the splat renderer,
-//! image filters and depth alignment. No burn here; everything is plain Rust on the CPU.
+//! image filters and depth alignment (tiled, and robust over sparse samples). No burn here;
+//! everything is plain Rust on the CPU.
 
 pub mod alignment;
 pub mod association;
@@ -9,6 +10,7 @@ pub mod flow;
 mod hole_filling;
 pub mod image;
 pub mod projection;
+pub mod robust_fit;
 mod raster;
 pub mod sampling;
 pub mod splat;

@@ -17,22 +17,32 @@
 //! share one camera (one intrinsics and size). Frames are sorted by image name and named by the
 //! image's file stem.
 //!
+//! **Dense workspaces** (`colmap image_undistorter` + `patch_match_stereo`): a folder with
+//! `stereo/depth_maps/` is read as one, `WS/dense/{images,sparse,stereo}`, its depth maps
+//! `stereo/depth_maps/IMAGE.geometric.bin` (or `.photometric.bin`, [`DenseMaps`]) with IMAGE
+//! the image's whole file name, in the dense-array format of
+//! [`crate::formats::colmap_array`] and in the model's unit. `ColmapOptions::depth` replaces
+//! them. The model's `points3D.{txt,bin}` are read too when present (their tracks checked
+//! against the images), for [`Colmap::sparse_points`].
+//!
 //! **Scale.** A COLMAP model has an arbitrary scale. With [`ColmapOptions::align_scale`] (the
 //! default) the camera translations are multiplied by the factor that makes the depth maps of
 //! the first frames most consistent under reprojection (ground truth when given, else the
 //! estimated depth), so poses and depth share the depth maps' (metric) unit and `tcod check`
 //! passes.
 
+use super::colmap_points::{check_tracks, find_points_file, read_points, ColmapPoint};
 use super::consistency::{best_translation_scale, leading_pairs, median_error, scale_translations};
 use super::estimated::{DepthEncoding, EstimatedFolder};
 use super::{check_size, require_dir, DatasetFrame, DatasetSequence, DatasetSummary};
 use crate::error::DataError;
+use crate::formats::colmap_array::read_colmap_array;
 use crate::formats::rgb::{image_dimensions, read_rgb8};
 use crate::sequence::check_frame_name;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-use std::collections::{BTreeMap, HashSet};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
-use tcod_geometry::{Intrinsics, Pose};
+use tcod_geometry::{is_valid_depth, DepthMap, Intrinsics, Pose};
 
 /// Frames whose depth decides the scale.
 const SCALE_FRAMES: usize = 6;
@@ -271,14 +281,14 @@ pub fn read_images_text(path: &Path) -> Result<Vec<ColmapImage>, DataError> {
 }
 
 /// Little-endian reader of the binary model files.
-struct Binary<'a> {
-    path: &'a Path,
-    bytes: &'a [u8],
-    at: usize,
+pub(super) struct Binary<'a> {
+    pub(super) path: &'a Path,
+    pub(super) bytes: &'a [u8],
+    pub(super) at: usize,
 }
 
 impl<'a> Binary<'a> {
-    fn take(&mut self, n: usize) -> Result<&'a [u8], DataError> {
+    pub(super) fn take(&mut self, n: usize) -> Result<&'a [u8], DataError> {
         let end = self
             .at
             .checked_add(n)
@@ -290,23 +300,23 @@ impl<'a> Binary<'a> {
         self.at = end;
         Ok(slice)
     }
-    fn u32(&mut self) -> Result<u32, DataError> {
+    pub(super) fn u32(&mut self) -> Result<u32, DataError> {
         Ok(u32::from_le_bytes(
             self.take(4)?.try_into().expect("4 bytes"),
         ))
     }
-    fn u64(&mut self) -> Result<u64, DataError> {
+    pub(super) fn u64(&mut self) -> Result<u64, DataError> {
         Ok(u64::from_le_bytes(
             self.take(8)?.try_into().expect("8 bytes"),
         ))
     }
-    fn f64(&mut self) -> Result<f64, DataError> {
+    pub(super) fn f64(&mut self) -> Result<f64, DataError> {
         Ok(f64::from_le_bytes(
             self.take(8)?.try_into().expect("8 bytes"),
         ))
     }
     /// A count, bounded by what the remaining bytes could hold (`item` bytes each).
-    fn count(&mut self, item: usize) -> Result<usize, DataError> {
+    pub(super) fn count(&mut self, item: usize) -> Result<usize, DataError> {
         let n = self.u64()?;
         let remaining = (self.bytes.len() - self.at) as u64;
         if n.saturating_mul(item as u64) > remaining {
@@ -320,7 +330,7 @@ impl<'a> Binary<'a> {
     }
 }
 
-fn read_file(path: &Path) -> Result<Vec<u8>, DataError> {
+pub(super) fn read_file(path: &Path) -> Result<Vec<u8>, DataError> {
     std::fs::read(path).map_err(|e| DataError::io(path, e))
 }
 
@@ -407,13 +417,93 @@ pub fn read_images_binary(path: &Path) -> Result<Vec<ColmapImage>, DataError> {
     Ok(images)
 }
 
+/// Which of a dense workspace's depth maps are read.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DenseMaps {
+    /// Filtered by the geometric consistency of the neighbouring views (COLMAP's default
+    /// input to fusion).
+    #[default]
+    Geometric,
+    /// The raw photometric estimate.
+    Photometric,
+}
+
+impl DenseMaps {
+    /// The file-name infix: `geometric` or `photometric`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Geometric => "geometric",
+            Self::Photometric => "photometric",
+        }
+    }
+}
+
+/// The folder of a dense workspace's depth maps, below the workspace.
+pub const DENSE_DEPTH_DIR: &str = "stereo/depth_maps";
+
+/// Where a COLMAP scene's depth comes from.
+#[derive(Clone, Debug)]
+enum ColmapDepth {
+    /// Maps named by the frame (the image's stem).
+    Folder(EstimatedFolder),
+    /// A dense workspace's `stereo/depth_maps/IMAGE.KIND.bin`.
+    Dense { dir: PathBuf, kind: DenseMaps },
+}
+
+impl ColmapDepth {
+    fn path(&self, frame: &Frame) -> Result<PathBuf, DataError> {
+        match self {
+            Self::Folder(folder) => folder.path(&frame.name),
+            Self::Dense { dir, kind } => {
+                let path = dir.join(format!("{}.{}.bin", frame.image_name, kind.name()));
+                if path.is_file() {
+                    Ok(path)
+                } else {
+                    Err(super::missing_file(
+                        &path,
+                        &format!("the {} depth map of {}", kind.name(), frame.image_name),
+                    ))
+                }
+            }
+        }
+    }
+
+    fn dir(&self) -> &Path {
+        match self {
+            Self::Folder(folder) => &folder.dir,
+            Self::Dense { dir, .. } => dir,
+        }
+    }
+
+    fn read(&self, frame: &Frame, size: (usize, usize)) -> Result<DepthMap, DataError> {
+        match self {
+            Self::Folder(folder) => folder.read(&frame.name, size),
+            Self::Dense { .. } => {
+                let path = self.path(frame)?;
+                let map = check_size(&path, read_colmap_array(&path)?, size)?;
+                if map.channels() != 1 {
+                    return Err(DataError::unsupported(
+                        &path,
+                        format!("a depth map has one channel, got {}", map.channels()),
+                    ));
+                }
+                Ok(map.map(|&z| if is_valid_depth(z) { z } else { 0.0 }))
+            }
+        }
+    }
+}
+
 /// How a COLMAP scene is read.
 #[derive(Clone, Debug)]
 pub struct ColmapOptions {
     /// The images; default `SCENE/images`.
     pub images: Option<PathBuf>,
-    /// The estimated depth maps; default `SCENE/depth` as plain depth.
+    /// The estimated depth maps; default a dense workspace's `stereo/depth_maps/` (of
+    /// `dense_maps`), else `SCENE/depth` as plain depth.
     pub depth: Option<EstimatedFolder>,
+    /// Which dense depth maps a dense workspace gives.
+    pub dense_maps: DenseMaps,
     /// Ground-truth maps; default `SCENE/gt` when it exists.
     pub gt: Option<PathBuf>,
     /// Rescale the translations to the depth maps (see the module docs).
@@ -425,6 +515,7 @@ impl Default for ColmapOptions {
         Self {
             images: None,
             depth: None,
+            dense_maps: DenseMaps::default(),
             gt: None,
             align_scale: true,
         }
@@ -434,6 +525,10 @@ impl Default for ColmapOptions {
 #[derive(Clone, Debug)]
 struct Frame {
     name: String,
+    /// The image's file name in the model (names a dense workspace's maps).
+    image_name: String,
+    /// The image's id in the model (names it in the points' tracks).
+    image_id: u32,
     image: PathBuf,
     pose: Pose,
 }
@@ -444,9 +539,11 @@ pub struct Colmap {
     frames: Vec<Frame>,
     size: (usize, usize),
     intrinsics: Intrinsics,
-    depth: EstimatedFolder,
+    depth: ColmapDepth,
     gt: Option<EstimatedFolder>,
     scale: f64,
+    /// The model's sparse points, when it has a points file.
+    points: Option<Vec<ColmapPoint>>,
     summary: DatasetSummary,
 }
 
@@ -477,9 +574,25 @@ impl Colmap {
             .clone()
             .unwrap_or_else(|| scene.join("images"));
         require_dir(&image_dir, "COLMAP images")?;
+        let dense_dir = scene.join(DENSE_DEPTH_DIR);
         let depth = match options.depth.clone() {
-            Some(folder) => folder,
-            None => EstimatedFolder::new(scene.join("depth"), DepthEncoding::Depth)?,
+            Some(folder) => ColmapDepth::Folder(folder),
+            None if dense_dir.is_dir() => ColmapDepth::Dense {
+                dir: dense_dir,
+                kind: options.dense_maps,
+            },
+            None => ColmapDepth::Folder(EstimatedFolder::new(
+                scene.join("depth"),
+                DepthEncoding::Depth,
+            )?),
+        };
+        let points = match find_points_file(&model_dir) {
+            Some(path) => {
+                let points = read_points(&path)?;
+                check_tracks(&path, &points, &model.images)?;
+                Some(points)
+            }
+            None => None,
         };
         let gt_dir = options
             .gt
@@ -544,6 +657,8 @@ impl Colmap {
             }
             frames.push(Frame {
                 name: stem,
+                image_name: image.name.clone(),
+                image_id: image.id,
                 image: path,
                 pose: image.pose(&images_file)?,
             });
@@ -555,10 +670,14 @@ impl Colmap {
             return Err(DataError::size_mismatch(&frames[0].image, size, found));
         }
         let frame_names: Vec<&str> = frames.iter().map(|f| f.name.as_str()).collect();
-        let missing = depth.missing(&frame_names);
+        let missing: Vec<String> = frames
+            .iter()
+            .filter(|f| depth.path(f).is_err())
+            .map(|f| f.name.clone())
+            .collect();
         if !missing.is_empty() {
             return Err(DataError::invalid(
-                &depth.dir,
+                depth.dir(),
                 format!(
                     "{} of {} frames have no depth map: {}",
                     missing.len(),
@@ -579,7 +698,14 @@ impl Colmap {
             has_gt: gt.is_some(),
             has_depth: true,
             has_flow: false,
-            notes: vec![format!("depth maps from {}", depth.dir.display())],
+            notes: vec![match &depth {
+                ColmapDepth::Folder(folder) => format!("depth maps from {}", folder.dir.display()),
+                ColmapDepth::Dense { dir, kind } => format!(
+                    "dense workspace: the {} depth maps of {}",
+                    kind.name(),
+                    dir.display()
+                ),
+            }],
             warnings: Vec::new(),
         };
         if let Some(gt) = &gt {
@@ -602,16 +728,22 @@ impl Colmap {
             depth,
             gt,
             scale: 1.0,
+            points,
             summary: DatasetSummary::default(),
         };
+        if let Some(points) = &reader.points {
+            summary
+                .notes
+                .push(format!("{} sparse points with tracks", points.len()));
+        }
         if options.align_scale && reader.frames.len() >= 2 {
             let used = reader.frames.len().min(SCALE_FRAMES);
             let maps = (0..used)
                 .map(|i| {
-                    let name = &reader.frames[i].name;
+                    let frame = &reader.frames[i];
                     match &reader.gt {
-                        Some(gt) => gt.read(name, size),
-                        None => reader.depth.read(name, size),
+                        Some(gt) => gt.read(&frame.name, size),
+                        None => reader.depth.read(frame, size),
                     }
                 })
                 .collect::<Result<Vec<_>, _>>()?;
@@ -650,6 +782,33 @@ impl Colmap {
     pub fn scale(&self) -> f64 {
         self.scale
     }
+
+    /// Per frame, the world positions (in the sequence's unit, the model's scaled like the
+    /// translations) of the sparse points whose tracks include that frame's image; `None`
+    /// without a points file.
+    pub fn sparse_points(&self) -> Option<Vec<Vec<[f64; 3]>>> {
+        let points = self.points.as_ref()?;
+        let by_image: HashMap<u32, usize> = self
+            .frames
+            .iter()
+            .enumerate()
+            .map(|(i, f)| (f.image_id, i))
+            .collect();
+        let mut observed = vec![Vec::new(); self.frames.len()];
+        for point in points {
+            let position = point.position.map(|v| v * self.scale);
+            // A track may hold the same image twice (two features); count the point once.
+            let mut seen = HashSet::new();
+            for (image, _) in &point.track {
+                if let Some(&frame) = by_image.get(image) {
+                    if seen.insert(frame) {
+                        observed[frame].push(position);
+                    }
+                }
+            }
+        }
+        Some(observed)
+    }
 }
 
 impl DatasetSequence for Colmap {
@@ -681,7 +840,7 @@ impl DatasetSequence for Colmap {
         let frame = &self.frames[index];
         Ok(DatasetFrame {
             rgb: check_size(&frame.image, read_rgb8(&frame.image)?, self.size)?,
-            depth: Some(self.depth.read(&frame.name, self.size)?),
+            depth: Some(self.depth.read(frame, self.size)?),
             gt: self
                 .gt
                 .as_ref()

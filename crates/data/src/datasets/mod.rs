@@ -1,6 +1,7 @@
 //! Readers of the data sets people have on disk, in their published layouts: FlyingThings3D,
-//! MPI Sintel, ScanNet exports, COLMAP sparse models, and native sequence folders (with or
-//! without `depth/`).
+//! MPI Sintel, ScanNet exports, COLMAP sparse models and dense workspaces, TUM RGB-D folders and
+//! trajectories, and native sequence folders (with or without `depth/`); and the alignment of a
+//! monocular estimate to sparse points ([`sparse_alignment`]).
 //!
 //! Every reader implements [`DatasetSequence`]: the same in-memory view a native
 //! [`crate::Sequence`] gives (frame names, one image size, pinhole intrinsics, world-to-camera
@@ -13,6 +14,7 @@
 //! [`crate::synth::estimator`].
 
 pub mod colmap;
+pub mod colmap_points;
 pub mod consistency;
 pub mod estimated;
 pub mod flyingthings3d;
@@ -20,7 +22,9 @@ pub mod native;
 mod resample;
 pub mod scannet;
 pub mod sintel;
+pub mod sparse_alignment;
 mod text;
+pub mod tum;
 pub mod write;
 
 use crate::error::DataError;

@@ -5,6 +5,7 @@
 //! `Image<u8>`), masks as one-channel `Image<u8>`. Every reader returns a [`DataError`] that
 //! names the file, and checks the sizes a header claims against the file before allocating.
 
+pub mod colmap_array;
 pub mod exr;
 pub mod flo;
 mod io;
