@@ -19,6 +19,7 @@ pub mod consistency;
 pub mod estimated;
 pub mod flyingthings3d;
 pub mod native;
+pub mod pairs;
 mod resample;
 pub mod scannet;
 pub mod sintel;
