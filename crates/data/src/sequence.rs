@@ -26,12 +26,11 @@ use crate::formats::flo::{read_flo, write_flo};
 use crate::formats::rgb::{
     image_dimensions, read_mask, read_rgb, read_rgb8, write_mask, write_rgb,
 };
-use crate::formats::DepthFormat;
+use crate::formats::{write_staged, DepthFormat};
 use indicatif::ProgressBar;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use tcod_geometry::{DepthMap, Image, Intrinsics, Pose};
 
@@ -678,23 +677,7 @@ impl SequenceWriter {
             path: json_path.clone(),
             error,
         })?;
-        write_atomically(&json_path, text.as_bytes())?;
+        write_staged(&json_path, text.as_bytes())?;
         Sequence::open(&self.dir)
     }
-}
-
-/// Writes `bytes` to a temporary file beside `path`, flushes it to disk and renames it over
-/// `path`, so readers see either the old file or the whole new one.
-pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
-    let file_name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let temporary = path.with_file_name(format!(".{file_name}.tmp"));
-    let mut file = std::fs::File::create(&temporary).map_err(|e| DataError::io(&temporary, e))?;
-    file.write_all(bytes)
-        .and_then(|_| file.sync_all())
-        .map_err(|e| DataError::io(&temporary, e))?;
-    drop(file);
-    std::fs::rename(&temporary, path).map_err(|e| DataError::io(path, e))
 }

@@ -155,6 +155,16 @@ pub enum ConfigError {
 }
 
 impl FusionConfig {
+    /// The largest β Φ can give, for its colour scale: `max_w` (w_p in units of ρ), or 1 when
+    /// the prior's confidence is normalised; α and γ lie in [0, 1].
+    pub fn beta_bound(&self) -> f32 {
+        if self.normalise_prior_confidence {
+            1.0
+        } else {
+            self.max_confidence
+        }
+    }
+
     /// Checks that every setting is usable (positive factors, ordered clip planes, …).
     pub fn validate(&self) -> Result<(), ConfigError> {
         fn invalid(

@@ -3,31 +3,26 @@
 //! release's refinements and the paper's ablations as settings of [`FusionConfig`].
 //!
 //! The networks enter through the [`TemporalFusion`] and [`SpatialFusion`] traits, implemented
-//! for the burn networks of `tcod_nets` and by the test doubles of [`doubles`].
+//! for the burn networks of `tcod_nets` and by the test doubles of [`doubles`]. Pictures of
+//! the fusion (frame panels, animations, EPI) are drawn by `tcod-pictures`.
 
 pub mod alignment;
-pub mod animation;
 pub mod blending;
 pub mod bundle;
-pub mod colour_bar;
 pub mod config;
-pub mod contact_sheet;
 pub mod doubles;
 pub mod error;
-pub mod font;
+pub mod frames;
 pub mod fuser;
 mod nets_adapter;
 pub mod networks;
-pub mod picture_error;
-pub mod pictures;
-pub mod plot_canvas;
 pub mod point_cloud;
 pub mod prior;
 pub mod update;
-pub mod video;
 
 pub use config::{ConfigError, FusionConfig, ScaleAlignmentConfig};
 pub use error::FusionError;
+pub use frames::{fuse_frames, FrameError, FusionRun, InputFrame};
 pub use fuser::{FrameOutput, OnlineFuser, StepTimings};
 pub use networks::{SpatialFusion, TemporalFusion};
 pub use point_cloud::GlobalPointCloud;

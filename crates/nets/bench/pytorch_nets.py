@@ -174,13 +174,14 @@ def time_runs(repeats, run):
 
 
 def parse_size(text):
-    height, width = text.lower().split("x")
+    """WIDTHxHEIGHT, width first, as every tcod command reads it."""
+    width, height = text.lower().split("x")
     return int(height), int(width)
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--size", type=parse_size, default=(512, 512), help="HxW")
+    parser.add_argument("--size", type=parse_size, default=(512, 512), help="WIDTHxHEIGHT")
     parser.add_argument("--threads", type=int, default=2, help="torch.set_num_threads")
     parser.add_argument("--repeats", type=int, default=3, help="timed runs after a warm-up")
     parser.add_argument("--net", choices=["temporal", "spatial"], help="only this network")
@@ -193,7 +194,7 @@ def main():
     batch = args.batch or (4 if args.train else 1)
     nets = [args.net] if args.net else ["temporal", "spatial"]
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
-          f"{'Adam step' if args.train else 'forward'} at batch {batch}, {height}x{width}")
+          f"{'Adam step' if args.train else 'forward'} at batch {batch}, {width}x{height}")
     print(f"{'net':<9} {'device':<8} {'size':>9} {'median ms':>10} {'min ms':>9} {'cpu ms':>9}")
     for net in nets:
         model = build(net)
@@ -219,7 +220,7 @@ def main():
                     model(*xs).sum().item()
 
             median, fastest, cpu = time_runs(args.repeats, forward)
-        size = f"{height}x{width}"
+        size = f"{width}x{height}"
         print(f"{net:<9} {'torch':<8} {size:>9} {median:>10.1f} {fastest:>9.1f} {cpu:>9.1f}")
 
 

@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use burn::tensor::{Device, Distribution, Tensor};
 use tcod_nets::complexity::layers;
-use tcod_nets::cpu_conv::{conv2d_with, ConvShape, Isa, Padding};
+use tcod_nets::ops::cpu_conv::{conv2d_with, ConvShape, Isa, Padding};
 use tcod_nets::input::tensor_to_vec;
 use tcod_nets::layers::{
     max_pool, norm, rconv, reflect_pad1, same_conv, upsample2, zero_pad_conv, NormKind,

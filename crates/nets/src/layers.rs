@@ -1,6 +1,10 @@
 //! The building blocks both networks share (SPEC §2): reflection-padded 3×3 convolutions, the
 //! per-network normalisation choice, the residual block of Θ's feature towers, and the fixed
 //! resampling operators (max-pool, bilinear ×2 and ×½).
+//!
+//! Each block is written once; which implementation runs it (tcod's CPU kernels, burn's, or a
+//! workaround for a backend defect) is decided in [`crate::ops`], and every block reports to
+//! [`crate::profile`] when a profile is recorded.
 
 use burn::module::Module;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
@@ -9,59 +13,17 @@ use burn::tensor::activation::{leaky_relu, relu};
 use burn::tensor::module::max_pool2d;
 use burn::tensor::ops::MaxPoolOptions;
 use burn::tensor::{Device, Tensor};
-use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-use crate::{gather, matmul_conv, step_profile};
+use crate::ops::{cpu_conv, gather};
+use crate::profile::{observe_module, observe_op, op_label, record, step};
 
-pub use crate::batch_norm::BatchNorm;
-pub use crate::norm::GroupNorm;
-
-/// ε of every normalisation layer (PyTorch's default).
-pub const NORM_EPSILON: f64 = 1e-5;
+pub use crate::ops::batch_norm::BatchNorm;
+pub use crate::ops::conv::{reflect_conv, zero_pad_conv};
+pub use crate::ops::norm::{GroupNorm, NormKind, NORM_EPSILON};
 
 /// Negative slope of the LeakyReLUs in the residual blocks.
 pub const LEAKY_SLOPE: f64 = 0.2;
-
-/// How a U-Net normalises its activations. Both have one scale and one shift per channel, so
-/// the parameter count and the checkpoint layout are the same either way; the choice is stored
-/// next to the weights.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum NormKind {
-    /// Group norm with one group: statistics over C×H×W (what the release uses everywhere).
-    #[default]
-    Layer,
-    /// Statistics per channel over H×W (what the paper describes for Φ).
-    Instance,
-}
-
-impl NormKind {
-    /// The name used in manifests and safetensors metadata.
-    pub fn name(self) -> &'static str {
-        match self {
-            NormKind::Layer => "layer",
-            NormKind::Instance => "instance",
-        }
-    }
-
-    /// Parses the name written by [`NormKind::name`].
-    pub fn from_name(name: &str) -> Option<Self> {
-        match name {
-            "layer" => Some(NormKind::Layer),
-            "instance" => Some(NormKind::Instance),
-            _ => None,
-        }
-    }
-
-    /// The group count of the group norm that implements this normalisation.
-    pub fn groups(self, channels: usize) -> usize {
-        match self {
-            NormKind::Layer => 1,
-            NormKind::Instance => channels,
-        }
-    }
-}
 
 /// An affine normalisation of `channels` channels of the given kind.
 pub fn norm(kind: NormKind, channels: usize, device: &Device) -> GroupNorm {
@@ -88,134 +50,15 @@ pub fn same_conv(
         .init(device)
 }
 
-/// Runs an `rconv`: reflection padding by one pixel, then the unpadded 3×3 convolution.
-///
-/// On burn-flex outside autodiff this is [`crate::cpu_conv`]'s kernel, which reads the
-/// reflected borders while staging the input instead of building a padded tensor; autodiff
-/// and the GPU backends run burn's pad and convolution.
-#[allow(clippy::result_large_err)] // the seam hands the tensor back untouched
-pub fn reflect_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
-    let label = conv_label(conv, &x);
-    match record(&label, || crate::cpu_conv::flex::try_conv2d(conv, x, true)) {
-        Ok(y) => y,
-        Err(x) => {
-            let padded = reflect_pad1(x);
-            observe_module("conv", &label, &padded, conv, burn_or_matmul_conv);
-            record(&label, || burn_or_matmul_conv(conv, padded))
-        }
-    }
-}
-
-/// Runs a convolution with its own (zero) padding, e.g. a [`same_conv`]: [`crate::cpu_conv`]'s
-/// kernel on burn-flex outside autodiff, burn's `Conv2d::forward` otherwise.
-#[allow(clippy::result_large_err)] // the seam hands the tensor back untouched
-pub fn zero_pad_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
-    let label = conv_label(conv, &x);
-    record(&label, || {
-        match crate::cpu_conv::flex::try_conv2d(conv, x, false) {
-            Ok(y) => y,
-            Err(x) => {
-                observe_module("conv", &label, &x, conv, burn_or_matmul_conv);
-                burn_or_matmul_conv(conv, x)
-            }
-        }
-    })
-}
-
-/// burn's convolution, or in training on burn-flex for few input taps the same one written as a
-/// matrix product ([`matmul_conv`], whose backward is much cheaper there).
-fn burn_or_matmul_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
-    if matmul_conv::applies(conv, &x) {
-        matmul_conv::conv2d(conv, x)
-    } else if x.device().without_autodiff() == Device::flex() {
-        conv.forward(x)
-    } else {
-        conv_with_expanded_bias(conv, x)
-    }
-}
-
-/// burn's convolution without its bias, then the bias expanded explicitly. burn computes a
-/// convolution's bias gradient as one sum over N·H·W values, and burn-wgpu reduces an axis
-/// that long wrongly beyond 2¹⁸ (issue 17; `tests/wgpu_reductions.rs` measured the bias
-/// gradient 6 % off over 4×256×272 values) — a batch of 4 at 256×256; `expand`'s gradient
-/// sums one axis at a time.
-fn conv_with_expanded_bias(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
-    let Some(bias) = &conv.bias else {
-        return conv.forward(x);
-    };
-    let without_bias = Conv2d {
-        bias: None,
-        ..conv.clone()
-    };
-    let y = without_bias.forward(x);
-    let dims = y.dims();
-    y + bias.val().reshape([1, dims[1], 1, 1]).expand(dims)
-}
-
-/// `conv 3x3 52→24 @512x512`: how `--profile` names a convolution.
-fn conv_label(conv: &Conv2d, x: &Tensor<4>) -> String {
-    let [_, channels_in, height, width] = x.dims();
-    let [channels_out, _, kernel, _] = conv.weight.dims();
-    format!("conv {kernel}x{kernel} {channels_in}→{channels_out} @{height}x{width}")
-}
-
-/// `label channels @HxW` of a tensor, for `--profile`.
-fn op_label(op: &str, x: &Tensor<4>) -> String {
-    let [_, channels, height, width] = x.dims();
-    format!("{op} {channels}ch @{height}x{width}")
-}
-
-/// [`profile::record`](crate::cpu_conv::profile::record) with a label made beforehand.
-fn record<T>(label: &str, op: impl FnOnce() -> T) -> T {
-    crate::cpu_conv::profile::record(|| label.to_string(), op)
-}
-
-/// Registers a layer with its module for a training-step profile ([`crate::step_profile`]);
-/// the module is cloned only while one is recorded.
-fn observe_module<M>(
-    family: &'static str,
-    label: &str,
-    x: &Tensor<4>,
-    module: &M,
-    op: fn(&M, Tensor<4>) -> Tensor<4>,
-) where
-    M: Module + Clone + Send + Sync + 'static,
-{
-    step_profile::observe(
-        family,
-        || label.to_string(),
-        &[x],
-        || {
-            let module = module.clone();
-            Arc::new(move |mut inputs: Vec<Tensor<4>>| op(&module, inputs.remove(0)))
-        },
-    );
-}
-
-/// Registers a parameter-free layer of one input for a training-step profile.
-fn observe_op(
-    family: &'static str,
-    label: &str,
-    x: &Tensor<4>,
-    op: impl Fn(Tensor<4>) -> Tensor<4> + Send + Sync + 'static,
-) {
-    step_profile::observe(
-        family,
-        || label.to_string(),
-        &[x],
-        || Arc::new(move |mut inputs: Vec<Tensor<4>>| op(inputs.remove(0))),
-    );
-}
-
 /// `cat` along channels (the skip connections and the inputs' stacks), timed by
 /// `--profile` of the training step.
 pub fn concat_channels(tensors: Vec<Tensor<4>>) -> Tensor<4> {
-    step_profile::observe(
+    step::observe(
         "cat",
         || {
             let channels: Vec<String> = tensors.iter().map(|t| t.dims()[1].to_string()).collect();
             let [_, _, height, width] = tensors[0].dims();
-            format!("cat {} @{height}x{width}", channels.join("+"))
+            format!("cat {} @{width}x{height}", channels.join("+"))
         },
         &tensors.iter().collect::<Vec<_>>(),
         || Arc::new(|inputs: Vec<Tensor<4>>| Tensor::cat(inputs, 1)),
@@ -226,7 +69,7 @@ pub fn concat_channels(tensors: Vec<Tensor<4>>) -> Tensor<4> {
 /// ReLU, timed by `--profile` of the training step.
 pub fn relu_layer(x: Tensor<4>) -> Tensor<4> {
     // The label is built only while recording: activations run after every convolution.
-    if step_profile::is_recording() {
+    if step::is_recording() {
         observe_op("activation", &op_label("relu", &x), &x, relu);
     }
     relu(x)
@@ -235,7 +78,7 @@ pub fn relu_layer(x: Tensor<4>) -> Tensor<4> {
 /// LeakyReLU with [`LEAKY_SLOPE`], timed by `--profile` of the training step.
 pub fn leaky_relu_layer(x: Tensor<4>) -> Tensor<4> {
     let leaky = |x| leaky_relu(x, LEAKY_SLOPE);
-    if step_profile::is_recording() {
+    if step::is_recording() {
         observe_op("activation", &op_label("leaky relu", &x), &x, leaky);
     }
     leaky(x)
@@ -331,7 +174,7 @@ impl ResBlock {
 
 /// A batch norm, timed by `--profile` of the training step.
 fn batch_norm(norm: &BatchNorm, x: Tensor<4>) -> Tensor<4> {
-    if step_profile::is_recording() {
+    if step::is_recording() {
         let label = op_label("batch norm", &x);
         observe_module("norm", &label, &x, norm, BatchNorm::forward);
     }
@@ -343,7 +186,7 @@ pub fn max_pool(x: Tensor<4>) -> Tensor<4> {
     let label = op_label("max pool", &x);
     observe_op("pool", &label, &x, max_pool3);
     record(&label, || {
-        crate::cpu_conv::flex::try_max_pool(x).unwrap_or_else(max_pool3)
+        cpu_conv::flex::try_max_pool(x).unwrap_or_else(max_pool3)
     })
 }
 
@@ -356,10 +199,10 @@ fn max_pool3(x: Tensor<4>) -> Tensor<4> {
     )
 }
 
-/// Bilinear resampling to `size` = `[height, width]`: [`crate::cpu_conv`]'s kernel on
+/// Bilinear resampling to `size` = `[height, width]`: [`cpu_conv`]'s kernel on
 /// burn-flex outside autodiff, [`gather::resize_bilinear`] otherwise.
 pub fn resize_bilinear(x: Tensor<4>, size: [usize; 2], align_corners: bool) -> Tensor<4> {
-    match crate::cpu_conv::flex::try_resize_bilinear(x, size, align_corners) {
+    match cpu_conv::flex::try_resize_bilinear(x, size, align_corners) {
         Ok(y) => y,
         Err(x) => gather::resize_bilinear(x, size, align_corners),
     }

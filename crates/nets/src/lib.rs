@@ -4,26 +4,21 @@
 //! bundles and complexity figures; the training losses and the frozen VGG-16 perceptual
 //! feature stack (SPEC §3).
 
-pub mod batch_norm;
 pub mod bundle;
 pub mod complexity;
-pub mod cpu_conv;
 pub mod device;
 pub mod error;
-pub mod gather;
 pub mod input;
 pub mod kind;
 pub mod layers;
 pub mod losses;
-pub mod matmul_conv;
-pub mod norm;
+pub mod ops;
+pub mod profile;
 pub mod spatial;
-pub mod step_profile;
 pub mod temporal;
 pub mod unet;
 pub mod vgg;
 pub mod weights;
-mod zip_repair;
 
 pub use bundle::{BundleManifest, ModelBundle, NetEntry, WeightSource};
 pub use device::{compiled_devices, default_device, device_by_name};
@@ -34,7 +29,7 @@ pub use losses::TemporalLossTerms;
 pub use spatial::SpatialFusionNet;
 pub use temporal::TemporalFusionNet;
 pub use vgg::Vgg16Features;
-pub use weights::{AlphaConvention, Precision, SafetensorsOptions};
+pub use weights::{AlphaConvention, FusionNetWeights, Precision, SafetensorsOptions};
 
 /// The backend-erased device type (re-exported so callers need not name burn).
 pub use burn::tensor::{Device, Tensor};

@@ -1,4 +1,4 @@
-//! The CPU convolution kernel (`tcod_nets::cpu_conv`) against burn's own convolution on flex,
+//! The CPU convolution kernel (`tcod_nets::ops::cpu_conv`) against burn's own convolution on flex,
 //! its fused reflection padding against padding first, its instruction sets against each other
 //! and its results across thread counts.
 
@@ -10,7 +10,7 @@ use burn::tensor::module::{interpolate, max_pool2d};
 use burn::tensor::ops::{InterpolateMode, InterpolateOptions, MaxPoolOptions};
 use burn::tensor::{Distribution, Tensor};
 use tcod_nets::complexity::layers;
-use tcod_nets::cpu_conv::{conv2d, conv2d_with, ConvError, ConvShape, Isa, Padding};
+use tcod_nets::ops::cpu_conv::{conv2d, conv2d_with, ConvError, ConvShape, Isa, Padding};
 use tcod_nets::input::tensor_to_vec;
 use tcod_nets::layers::{
     downsample2, max_pool, reflect_conv, reflect_pad1, resize_bilinear, upsample2, zero_pad_conv,

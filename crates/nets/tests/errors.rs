@@ -5,6 +5,7 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use common::parity_dir;
+use tcod_nets::FusionNetWeights;
 use tcod_nets::weights::SafetensorsOptions;
 use tcod_nets::{Device, NetError, NetKind, NormKind, SpatialFusionNet, TemporalFusionNet};
 

@@ -13,6 +13,7 @@ mod common;
 use burn::module::Module;
 use burn::tensor::{Tensor, TensorData};
 use common::{parity_dir, to_vec, wgpu_device};
+use tcod_nets::FusionNetWeights;
 use tcod_nets::{Device, NormKind, SpatialFusionNet, TemporalFusionNet};
 
 /// `[height, width]`: exact multiples of 16, odd sizes padded to them, and a large one.

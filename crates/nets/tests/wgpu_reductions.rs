@@ -4,7 +4,7 @@
 //! burn-wgpu 0.22.1 reduces an axis longer than 2¹⁸ wrongly; burn's `GroupNorm` flattens each
 //! group into one such axis, so the release's layer norms were wrong at real sizes. The tests
 //! that pin the defect assert that it is still there: when one fails, burn is fixed and
-//! `tcod_nets::norm` can go back to burn's `GroupNorm`.
+//! `tcod_nets::ops::norm` can go back to burn's `GroupNorm`.
 //!
 //! In CI wgpu runs on Mesa's software Vulkan (lavapipe); without an adapter the tests skip.
 #![cfg(feature = "wgpu")]
@@ -94,7 +94,7 @@ fn mean_dim_and_sum_dim_are_right_below_2_18_and_wrong_from_it() {
         assert!(
             mean > TOLERANCE,
             "burn-wgpu's mean_dim is right at n = {n} now ({mean:.1e}): the one-axis-at-a-time \
-             statistics in tcod_nets::norm can go back to burn's GroupNorm"
+             statistics in tcod_nets::ops::norm can go back to burn's GroupNorm"
         );
     }
 }
@@ -144,7 +144,7 @@ fn layer_norm_of_more_than_2_18_values_is_wrong_in_burn_and_right_in_ours() {
         } else {
             assert!(
                 burn_error > TOLERANCE,
-                "burn's GroupNorm is right at {dims:?} now: tcod_nets::norm can go back to it"
+                "burn's GroupNorm is right at {dims:?} now: tcod_nets::ops::norm can go back to it"
             );
         }
     }
@@ -279,8 +279,8 @@ fn channel_sums64(seed: &[f32], dims: [usize; 4]) -> Vec<f64> {
 /// The gradient of a per-channel parameter over N·H·W > 2¹⁸ values, as the networks' norms
 /// and biases produce it in training: an implicit broadcast (burn-autodiff reduces its gradient
 /// with one multi-axis `sum_dims`), an explicit `expand` (one axis at a time, what
-/// `tcod_nets::norm` and `batch_norm` use), and a convolution's own bias (burn sums N·H·W in
-/// one axis; off flex `tcod_nets::layers` adds conv biases by `expand`).
+/// `tcod_nets::ops::norm` and `batch_norm` use), and a convolution's own bias (burn sums N·H·W in
+/// one axis; off flex `tcod_nets::ops::conv` adds conv biases by `expand`).
 #[test]
 fn per_channel_parameter_gradients_over_more_than_2_18_values() {
     let Some(device) = wgpu_device() else { return };
@@ -324,7 +324,7 @@ fn per_channel_parameter_gradients_over_more_than_2_18_values() {
     assert!(
         sample_broadcast > TOLERANCE,
         "an implicit broadcast's gradient over C·H·W is right on wgpu now ({sample_broadcast:.1e}): \
-         tcod_nets::norm need not expand its statistics"
+         tcod_nets::ops::norm need not expand its statistics"
     );
 
     let (implicit, expanded, convolved) = (
@@ -346,7 +346,7 @@ fn per_channel_parameter_gradients_over_more_than_2_18_values() {
     assert!(
         convolved > TOLERANCE,
         "burn's conv bias gradient is right over {} values now ({convolved:.1e}): \
-         tcod_nets::layers can add conv biases through burn's conv again",
+         tcod_nets::ops::conv can add conv biases through burn's conv again",
         dims[0] * dims[2] * dims[3]
     );
 }

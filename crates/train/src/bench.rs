@@ -87,7 +87,7 @@ pub enum TrainBenchError {
     NoSteps,
     #[error("batch must be at least 1")]
     NoBatch,
-    #[error("batch {batch} at {height}x{width} is too large (over 2^31 values in one tensor)")]
+    #[error("batch {batch} at {width}x{height} is too large (over 2^31 values in one tensor)")]
     TooLarge {
         batch: usize,
         height: usize,

@@ -1,14 +1,16 @@
-//! burn-train checkpoints written atomically: each record goes to a temporary file in the same
-//! folder, is flushed, and is renamed over its final name, so a write killed midway leaves the
-//! previous checkpoint as it was (burn-train's own file checkpointer writes in place).
+//! burn-train checkpoints written atomically through [`StagedFile`]: each record goes to a
+//! temporary file in the same folder, is flushed, and is renamed over its final name, so a
+//! write killed midway leaves the previous checkpoint as it was (burn-train's own file
+//! checkpointer writes in place).
 
 use std::path::{Path, PathBuf};
 
 use burn::train::checkpoint::{Checkpoint, Checkpointer, CheckpointerError};
+use tcod_data::formats::{write_staged, StagedFile};
 
 use crate::schedule::StepCursor;
 
-/// `DIR/<name>-<round>.bpk`, written through `DIR/.<name>-<round>.bpk.partial`.
+/// `DIR/<name>-<round>.bpk`, each written through a [`StagedFile`].
 pub struct AtomicCheckpointer {
     directory: PathBuf,
     name: String,
@@ -37,26 +39,19 @@ impl AtomicCheckpointer {
         self.directory.join(format!("{}-{round}.bpk", self.name))
     }
 
-    fn partial_path(&self, round: usize) -> PathBuf {
-        self.directory
-            .join(format!(".{}-{round}.bpk.partial", self.name))
-    }
 }
 
 impl<R: Checkpoint> Checkpointer<R> for AtomicCheckpointer {
     fn save(&self, round: usize, record: R) -> Result<(), CheckpointerError> {
-        let partial = self.partial_path(round);
-        record.save(partial.clone())?;
-        std::fs::File::open(&partial)
-            .and_then(|f| f.sync_all())
-            .map_err(CheckpointerError::IOError)?;
-        std::fs::rename(&partial, self.path(round)).map_err(CheckpointerError::IOError)?;
+        let staged = StagedFile::new(&self.path(round));
+        record.save(staged.path().to_path_buf())?;
+        staged
+            .commit()
+            .map_err(|(_, error)| CheckpointerError::IOError(error))?;
         if let Some(steps) = self.cursor.as_ref().and_then(|c| c.steps_at_end_of(round)) {
             let path = steps_path(&self.directory, round);
-            let partial = self.directory.join(format!(".steps-{round}.json.partial"));
-            std::fs::write(&partial, format!("{{\"steps\": {steps}}}\n"))
-                .and_then(|_| std::fs::rename(&partial, &path))
-                .map_err(CheckpointerError::IOError)?;
+            write_staged(&path, format!("{{\"steps\": {steps}}}\n").as_bytes())
+                .map_err(|error| CheckpointerError::IOError(std::io::Error::other(error)))?;
         }
         Ok(())
     }

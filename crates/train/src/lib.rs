@@ -7,7 +7,6 @@
 pub mod augment;
 pub mod bench;
 pub mod checkpoint;
-pub mod curves;
 pub mod loader;
 pub mod progress;
 pub mod recipe;

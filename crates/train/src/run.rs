@@ -26,7 +26,10 @@ use burn::train::metric::{Adaptor, LossInput, LossMetric};
 use burn::train::renderer::default_renderer;
 use burn::train::{ExecutionStrategy, Interrupter, Learner, MultiDeviceOptim, SupervisedTraining};
 use tcod_fusion::TemporalFusion;
+use tcod_nets::FusionNetWeights;
 use tcod_nets::{NormKind, SafetensorsOptions, SpatialFusionNet, TemporalFusionNet, Vgg16Features};
+
+use tcod_data::formats::StagedFile;
 
 use crate::checkpoint::{complete_rounds, steps_of_round, AtomicCheckpointer};
 use crate::loader::SampleBatcher;
@@ -190,7 +193,7 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
             out.display()
         )));
     }
-    tcod_data::sequence::write_atomically(&config_path, resolved.as_bytes())
+    tcod_data::formats::write_staged(&config_path, resolved.as_bytes())
         .map_err(|e| TrainError::Setup(e.to_string()))?;
     let last_round = if resume {
         done_rounds.last().copied()
@@ -583,7 +586,7 @@ fn curves_hook(out: &Path, recipe: &Recipe) -> impl Fn(&Path) + Send + Sync + 's
         "depth, m"
     };
     move |_| {
-        if let Err(error) = crate::curves::write_curves(&run, &title, space) {
+        if let Err(error) = tcod_pictures::curves::write_curves(&run, &title, space) {
             eprintln!("warning: could not draw the training curves: {error}");
         }
     }
@@ -604,12 +607,11 @@ fn finish<N: tcod_nets::weights::FusionNetWeights>(
     std::fs::create_dir_all(folder).map_err(io(folder))?;
     // Written beside and renamed: a run killed here must not leave a truncated file that a
     // later `tcod demo` or `--init` would take for the finished weights.
-    let partial = folder.join(format!(
-        ".{}.partial",
-        path.file_name().expect("a file name").to_string_lossy()
-    ));
-    tcod_nets::weights::save_safetensors(net, &partial, SafetensorsOptions::default())?;
-    std::fs::rename(&partial, &path).map_err(io(&path))?;
+    let staged = StagedFile::new(&path);
+    tcod_nets::weights::save_safetensors(net, staged.path(), SafetensorsOptions::default())?;
+    staged
+        .commit()
+        .map_err(|(file, error)| io(&file)(error))?;
     Ok((Some(path), false))
 }
 

@@ -93,7 +93,7 @@ impl RunLog {
                 text.push('\n');
             }
             // Atomically: a resume killed here must not lose the log of the steps kept.
-            tcod_data::sequence::write_atomically(path, text.as_bytes())
+            tcod_data::formats::write_staged(path, text.as_bytes())
                 .map_err(std::io::Error::other)?;
         }
         let file = OpenOptions::new().create(true).append(true).open(path)?;

@@ -1,13 +1,13 @@
 //! `tcod bench train --profile`: where one optimiser step of Θ or Φ spends its time — the
 //! forward (with the loss), the backward and Adam, measured on the real step, and each layer's
-//! forward and backward measured by replaying it alone ([`tcod_nets::step_profile`]).
+//! forward and backward measured by replaying it alone ([`tcod_nets::profile::step`]).
 
 use std::time::Instant;
 
 use burn::module::Module;
 use burn::optim::GradientsParams;
 use tcod_nets::losses::{aleatoric, temporal_loss_terms};
-use tcod_nets::step_profile::{self, LayerReplay, LayerStepTime};
+use tcod_nets::profile::step::{self, LayerReplay, LayerStepTime};
 use tcod_nets::{Device, NormKind, SpatialFusionNet, TemporalFusionNet, Tensor};
 
 use crate::bench::{check_sizes, net_kind, Shape, TrainBenchError, TrainBenchOptions};
@@ -132,7 +132,7 @@ pub fn profile_train_step(
         }
     }
     .map_err(failure)?;
-    let layers = step_profile::replay(&replays, &train_device, 2, || on_progress("layers"))
+    let layers = step::replay(&replays, &train_device, 2, || on_progress("layers"))
         .map_err(|e| failure(e.to_string()))?;
     Ok(StepProfile {
         net: net_kind(net).name(),
@@ -179,7 +179,7 @@ where
         sync()?;
         let start = Instant::now();
         let value = if index == 0 {
-            let (value, recorded) = step_profile::record(|| loss(&net));
+            let (value, recorded) = step::record(|| loss(&net));
             replays = recorded;
             value
         } else {

@@ -175,7 +175,9 @@ fn bad_setups_fail_before_any_step_naming_the_problem() {
 /// convention, give the very α of the run's final weights.
 #[test]
 fn a_theta_that_favours_the_prior_keeps_doing_so_after_export_and_reimport() {
-    use tcod_nets::{AlphaConvention, Precision, SafetensorsOptions, TemporalFusionNet};
+    use tcod_nets::{
+        AlphaConvention, FusionNetWeights, Precision, SafetensorsOptions, TemporalFusionNet,
+    };
     let dir = tempfile::tempdir().unwrap();
     let mut recipe = tiny(Network::Temporal, true);
     recipe.steps = Some(16);

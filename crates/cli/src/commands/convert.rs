@@ -3,6 +3,7 @@
 
 use anyhow::{bail, Context};
 
+use crate::commands::args::{parse_size, Size};
 use crate::commands::output::{refuse_aliasing, StagedOutput};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -147,7 +148,7 @@ pub struct Args {
     pub seed: u64,
     /// Output size WIDTHxHEIGHT (ScanNet; default: the depth resolution, 640x480).
     #[arg(long, value_parser = parse_size)]
-    pub size: Option<(usize, usize)>,
+    pub size: Option<Size>,
     /// Focal length of the FlyingThings3D cameras, pixels (1050; 450 for the 15 mm Driving subset).
     #[arg(long, default_value_t = FOCAL_35MM)]
     pub dataset_focal: f64,
@@ -170,19 +171,6 @@ pub struct Args {
     /// Replace an existing --out folder.
     #[arg(long)]
     pub force: bool,
-}
-
-fn parse_size(text: &str) -> Result<(usize, usize), String> {
-    let (w, h) = text
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("{text:?} is not WIDTHxHEIGHT"))?;
-    let parse = |s: &str| s.trim().parse::<usize>().ok().filter(|&v| v > 0);
-    match (parse(w), parse(h)) {
-        (Some(w), Some(h)) => Ok((w, h)),
-        _ => Err(format!(
-            "{text:?} is not WIDTHxHEIGHT with positive numbers"
-        )),
-    }
 }
 
 fn estimated_folder(args: &Args) -> anyhow::Result<Option<EstimatedFolder>> {
@@ -240,7 +228,9 @@ fn open_reader(args: &Args) -> anyhow::Result<Box<dyn DatasetSequence>> {
         )?),
         Dataset::Scannet => Box::new(ScanNet::open(
             &args.input,
-            ScanNetOptions { size: args.size },
+            ScanNetOptions {
+                size: args.size.map(|size| (size.width, size.height)),
+            },
         )?),
         Dataset::Colmap => Box::new(Colmap::open(
             &args.input,

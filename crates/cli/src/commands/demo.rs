@@ -141,7 +141,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "--json-out".as_ref(),
             report.as_os_str(),
         ])?;
-        pictures.push(output.join(tcod_fusion::video::COMPARISON_FILE));
+        pictures.push(output.join(tcod_pictures::video::COMPARISON_FILE));
         pictures.push(picture.clone());
         let text = std::fs::read_to_string(&report)
             .with_context(|| format!("reading {}", report.display()))?;
@@ -160,7 +160,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     );
     println!("\nopen these to see the result (animated PNGs play in a web browser):");
     for path in &pictures {
-        let what = if path.ends_with(tcod_fusion::video::COMPARISON_FILE) {
+        let what = if path.ends_with(tcod_pictures::video::COMPARISON_FILE) {
             "animated comparison, RGB | input | fused | ground truth:"
         } else {
             "EPI picture (time runs down; stripes = flicker):"
@@ -168,7 +168,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         println!("  {what:<56} {}", path.display());
     }
     for network in ["temporal", "spatial"] {
-        let curves = args.out.join(network).join(tcod_train::curves::CURVES_FILE);
+        let curves = args.out.join(network).join(tcod_pictures::curves::CURVES_FILE);
         if curves.is_file() {
             let what = format!("training curves of the {network} network:");
             println!("  {what:<56} {}", curves.display());

@@ -9,11 +9,11 @@ use indicatif::{ProgressBar, ProgressStyle};
 use tcod_data::formats::ply::{write_ply, PlyPoint};
 use tcod_data::{DepthFormat, Sequence};
 use tcod_fusion::bundle::load_bundle;
-use tcod_fusion::pictures::{beta_bound, write_frame_pictures};
-use tcod_fusion::video::{mp4_beside, ComparisonVideo, COMPARISON_FILE, FUSED_LABEL};
-use tcod_fusion::{FusionConfig, GlobalPointCloud, OnlineFuser, StepTimings};
+use tcod_pictures::panels::{write_frame_pictures, FusedMaps};
+use tcod_pictures::video::{mp4_beside, ComparisonVideo, COMPARISON_FILE, FUSED_LABEL};
+use tcod_fusion::{fuse_frames, FusionConfig, GlobalPointCloud, InputFrame, OnlineFuser};
 
-use crate::commands::model::device_arg;
+use crate::commands::args::device_arg;
 use crate::commands::output::{refuse_aliasing, StagedOutput};
 
 #[derive(clap::Args)]
@@ -119,7 +119,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
     }
     let range = if pictures || comparison {
-        Some(tcod_fusion::video::sequence_depth_range(&sequence)?)
+        Some(tcod_pictures::video::sequence_depth_range(&sequence)?)
     } else {
         None
     };
@@ -141,44 +141,46 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .progress_chars("=> "),
     );
     progress.set_message("fusing");
-    let mut timings = StepTimings::default();
-    for i in 0..frames {
-        let name = sequence.frame_name(i).to_string();
-        let rgb = sequence.read_rgb(i)?;
-        let depth = sequence.read_depth(i)?;
-        let out = fuser
-            .step(&rgb, &depth, sequence.pose(i), sequence.intrinsics())
-            .with_context(|| format!("fusing frame {name} of {}", args.input.display()))?;
-        if i > 0 {
-            // The first frame renders no prior; leave it out of the per-frame means.
-            timings.accumulate(&out.timings);
-        }
-        check_finite_output(&out.fused, &name, &args.input)?;
-        for format in &formats {
-            let path = depth_dir.join(format!("{name}.{}", format.extension()));
-            format.write(&path, &out.fused)?;
-        }
-        if let Some(range) = range.filter(|_| pictures) {
-            let truth = sequence.read_gt(i)?;
-            let frame = (i, frames);
-            let beta_max = beta_bound(fuser.config());
-            write_frame_pictures(
-                &vis_dir,
-                &name,
-                frame,
-                &rgb,
-                &depth,
-                &out,
-                truth.as_ref(),
-                range,
-                beta_max,
-            )?;
-        }
-        if let Some(video) = &mut video {
-            video.push_sequence_frame(&sequence, i, &rgb, &depth, &out.fused)?;
-        }
-        progress.inc(1);
-    }
+    let run = fuse_frames(
+        &mut fuser,
+        frames,
+        |i| InputFrame::from_sequence(&sequence, i).map_err(anyhow::Error::from),
+        |i, frame, out, fuser| -> anyhow::Result<()> {
+            check_finite_output(&out.fused, &frame.name, &args.input)?;
+            for format in &formats {
+                let path = depth_dir.join(format!("{}.{}", frame.name, format.extension()));
+                format.write(&path, &out.fused)?;
+            }
+            if let Some(range) = range.filter(|_| pictures) {
+                let truth = sequence.read_gt(i)?;
+                let fused = FusedMaps {
+                    prior: &out.prior_depth,
+                    fused: &out.fused,
+                    alpha: &out.alpha,
+                    beta: &out.beta,
+                    gamma: &out.gamma,
+                };
+                write_frame_pictures(
+                    &vis_dir,
+                    &frame.name,
+                    (i, frames),
+                    &frame.rgb,
+                    &frame.depth,
+                    fused,
+                    truth.as_ref(),
+                    range,
+                    fuser.config().beta_bound(),
+                )?;
+            }
+            if let Some(video) = &mut video {
+                video.push_sequence_frame(&sequence, i, &frame.rgb, &frame.depth, &out.fused)?;
+            }
+            progress.inc(1);
+            Ok(())
+        },
+    )
+    .with_context(|| format!("fusing {}", args.input.display()))?;
+    let timings = run.total();
     progress.finish_and_clear();
     let video = video.map(ComparisonVideo::finish).transpose()?;
 

@@ -7,11 +7,13 @@ use std::process::ExitCode;
 
 use anyhow::{bail, Context};
 
+use crate::commands::args::{device_arg, parse_size, Size};
 use crate::commands::output::{refuse_aliasing, StagedOutput};
 use tcod_nets::complexity::complexity;
+use tcod_nets::FusionNetWeights;
 use tcod_nets::weights::{read_tensor_file, write_tensor_file, HostTensor};
 use tcod_nets::{
-    compiled_devices, device_by_name, Device, ModelBundle, NetKind, NormKind, Precision,
+    Device, ModelBundle, NetKind, NormKind, Precision,
     SpatialFusionNet, TemporalFusionNet, Tensor,
 };
 
@@ -31,10 +33,10 @@ pub struct SummaryArgs {
     /// Which network: temporal (Θ) or spatial (Φ).
     #[arg(long)]
     net: NetKind,
-    /// Input size HxW (e.g. 512x512); sizes that are not multiples of 16 count at the padded
-    /// size the network runs at.
+    /// Input size WIDTHxHEIGHT (e.g. 512x512); sizes that are not multiples of 16 count at the
+    /// padded size the network runs at.
     #[arg(long, default_value = "512x512", value_parser = parse_size)]
-    size: (usize, usize),
+    size: Size,
     /// Output format: text or json (keys `parameters`, `macs`, ...).
     #[arg(long, default_value = "text")]
     format: OutputFormat,
@@ -95,25 +97,6 @@ enum PrecisionArg {
     F16,
 }
 
-/// The longest side a size argument may have: far beyond any frame, small enough that no pixel
-/// count or MAC count overflows.
-pub const MAX_SIDE: usize = 65_536;
-
-/// Parses `HxW` (also `H×W`), each side between 1 and [`MAX_SIDE`].
-pub fn parse_size(text: &str) -> Result<(usize, usize), String> {
-    let (height, width) = text
-        .split_once(['x', 'X', '×'])
-        .ok_or_else(|| format!("`{text}` is not HxW"))?;
-    let parse = |part: &str| {
-        part.trim()
-            .parse::<usize>()
-            .ok()
-            .filter(|&v| (1..=MAX_SIDE).contains(&v))
-            .ok_or_else(|| format!("`{text}` is not HxW with sides between 1 and {MAX_SIDE}"))
-    };
-    Ok((parse(height)?, parse(width)?))
-}
-
 pub fn run(command: ModelCommand) -> anyhow::Result<ExitCode> {
     match command {
         ModelCommand::Summary(args) => summary(args),
@@ -122,35 +105,8 @@ pub fn run(command: ModelCommand) -> anyhow::Result<ExitCode> {
     }
 }
 
-/// The device called `name`, with the list of compiled devices in the error.
-pub fn device_arg(name: &str) -> anyhow::Result<Device> {
-    let device = device_by_name(name).with_context(|| {
-        format!(
-            "choosing the device (this build has: {})",
-            compiled_devices().join(", ")
-        )
-    })?;
-    #[cfg(feature = "wgpu")]
-    if name.trim().eq_ignore_ascii_case("wgpu") {
-        return wgpu_with_adapter();
-    }
-    Ok(device)
-}
-
-/// The wgpu device, acquired now: without an adapter burn-wgpu would panic inside its first
-/// tensor operation instead of saying what is missing.
-#[cfg(feature = "wgpu")]
-fn wgpu_with_adapter() -> anyhow::Result<Device> {
-    Device::wgpu_options().init().map_err(|error| {
-        anyhow::anyhow!(
-            "device wgpu: no wgpu adapter found ({error}); a GPU driver with Vulkan, Metal or \
-             DX12 is needed, or Mesa's software Vulkan (lavapipe, `mesa-vulkan-drivers`)"
-        )
-    })
-}
-
 fn summary(args: SummaryArgs) -> anyhow::Result<ExitCode> {
-    let (height, width) = args.size;
+    let Size { width, height } = args.size;
     let figures = complexity(args.net, height, width);
     // The count of the real module, so the summary cannot drift from the network.
     let device = Device::flex();
@@ -181,8 +137,8 @@ fn summary(args: SummaryArgs) -> anyhow::Result<ExitCode> {
             println!("network     {}", args.net);
             println!("parameters  {parameters}");
             println!(
-                "size        {height}x{width} (runs at {}x{})",
-                figures.padded_height, figures.padded_width
+                "size        {width}x{height} (runs at {}x{})",
+                figures.padded_width, figures.padded_height
             );
             println!(
                 "MACs        {} ({:.2} GMACs, convolution kernels only)",
@@ -299,19 +255,4 @@ fn import_release(args: ImportArgs) -> anyhow::Result<ExitCode> {
         manifest.spatial.norm.name()
     );
     Ok(ExitCode::SUCCESS)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::parse_size;
-
-    #[test]
-    fn sizes_parse() {
-        assert_eq!(parse_size("512x384"), Ok((512, 384)));
-        assert_eq!(parse_size("70×100"), Ok((70, 100)));
-        assert!(parse_size("512").is_err());
-        assert!(parse_size("0x5").is_err());
-        assert!(parse_size("4294967296x4294967296").is_err());
-        assert!(parse_size("65536x65536").is_ok());
-    }
 }

@@ -12,13 +12,13 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use tcod_data::formats::rgb::write_rgb8;
-use tcod_fusion::contact_sheet::contact_sheet;
+use tcod_pictures::contact_sheet::contact_sheet;
 use tcod_train::samples::export::write_sample;
 use tcod_train::samples::sources::open_sources;
 use tcod_train::samples::SampleGenerator;
 use tcod_train::Recipe;
 
-use super::model::parse_size;
+use super::args::{parse_size, Size};
 
 /// Samples shown in `DIR/contact_sheet.png` (each sample also has its own `sheet.png`).
 const SHEET_SAMPLES: usize = 6;
@@ -55,9 +55,9 @@ pub struct Args {
     /// No augmentation: the whole frame, depth scale 1, colours as recorded.
     #[arg(long)]
     no_augment: bool,
-    /// Crop size HEIGHTxWIDTH with --sequence (a recipe has its own `crop`).
+    /// Crop size WIDTHxHEIGHT with --sequence (a recipe has its own `crop`).
     #[arg(long, value_parser = parse_size, conflicts_with = "config")]
-    crop: Option<(usize, usize)>,
+    crop: Option<Size>,
     /// Output folder (an existing, non-empty one is refused unless --force).
     #[arg(long)]
     out: PathBuf,
@@ -93,7 +93,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 .iter()
                 .map(|p| p.display().to_string())
                 .collect();
-            (recipe, args.crop.map(|(h, w)| [h, w]))
+            (recipe, args.crop.map(|size| [size.height, size.width]))
         }
     };
     let mut settings = recipe.sample_settings(!args.no_augment);

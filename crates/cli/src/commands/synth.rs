@@ -1,5 +1,6 @@
 //! `tcod synth`: writes synthetic native sequences with exact ground truth.
 
+use crate::commands::args::{parse_size, Size};
 use crate::commands::output::StagedOutput;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -74,8 +75,8 @@ pub struct Args {
     #[arg(long)]
     pub frames: Option<usize>,
     /// Image size as WIDTHxHEIGHT, e.g. 160x128 (default: the preset's).
-    #[arg(long, value_parser = parse_size)]
-    pub size: Option<(usize, usize)>,
+    #[arg(long, value_parser = synth_size)]
+    pub size: Option<Size>,
     /// Seed of the whole data set; sequence i's scene depends only on (preset, seed, i).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -94,22 +95,15 @@ pub struct Args {
     pub samples: usize,
 }
 
-fn parse_size(text: &str) -> Result<(usize, usize), String> {
-    let (w, h) = text
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("size `{text}` is not WIDTHxHEIGHT"))?;
-    let parse = |s: &str| {
-        s.trim()
-            .parse::<usize>()
-            .map_err(|_| format!("size `{text}` is not WIDTHxHEIGHT"))
-    };
-    let (w, h) = (parse(w)?, parse(h)?);
-    if w < 8 || h < 8 || w > 8192 || h > 8192 {
+/// A [`parse_size`] with the renderer's bounds: sides between 8 and 8192.
+fn synth_size(text: &str) -> Result<Size, String> {
+    let size = parse_size(text)?;
+    if !(8..=8192).contains(&size.width) || !(8..=8192).contains(&size.height) {
         return Err(format!(
-            "size {w}x{h}: width and height must be between 8 and 8192"
+            "size {size}: width and height must be between 8 and 8192"
         ));
     }
-    Ok((w, h))
+    Ok(size)
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -125,7 +119,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(frames) = args.frames {
         options.frames = frames;
     }
-    if let Some((width, height)) = args.size {
+    if let Some(Size { width, height }) = args.size {
         options.width = width;
         options.height = height;
     }

@@ -8,7 +8,7 @@ use tcod_train::recipe::Network;
 use tcod_train::run::{train, TrainRequest};
 use tcod_train::Recipe;
 
-use crate::commands::model::device_arg;
+use crate::commands::args::device_arg;
 
 #[derive(clap::Subcommand)]
 pub enum TrainCommand {

@@ -1,5 +1,6 @@
 //! Byte-level helpers shared by the binary formats: whole-file reads and writes with the path in
-//! every error, and a cursor that turns running past the end into [`DataError::Truncated`].
+//! every error, a cursor that turns running past the end into [`DataError::Truncated`], and the
+//! one way tcod replaces a file ([`StagedFile`]).
 //!
 //! Readers load the whole file first and compare every size a header claims with the bytes that
 //! are really there before allocating anything of that size.
@@ -92,6 +93,101 @@ fn is_fifo(_: &std::fs::FileType) -> bool {
 /// Writes `bytes` to `path`, replacing what was there.
 pub(crate) fn write_bytes(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
     std::fs::write(path, bytes).map_err(|e| DataError::io(path, e))
+}
+
+/// A file written under a temporary name beside its final path and renamed into place once
+/// complete, so a reader (or a later run) sees the old file or the whole new one, never half of
+/// one: write to [`StagedFile::path`], then [`StagedFile::commit`]. Dropped uncommitted, the
+/// temporary file is removed.
+///
+/// The temporary name is `.PID.partial.NAME`: hidden, unique to the process (two writers of one
+/// file do not write into each other's temporary), ending in the final name so that writers
+/// which choose a format by extension pick the same one, and cut to the 255-byte name limit
+/// of common filesystems.
+#[derive(Debug)]
+pub struct StagedFile {
+    target: PathBuf,
+    temporary: PathBuf,
+    committed: bool,
+}
+
+/// The longest file name (bytes) ext4, XFS, APFS and NTFS accept.
+const MAX_NAME_BYTES: usize = 255;
+
+impl StagedFile {
+    /// Stages a write of `target` (nothing is created yet).
+    pub fn new(target: &Path) -> Self {
+        let name = target
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let prefix = format!(".{}.partial", std::process::id());
+        let temporary_name = if prefix.len() + 1 + name.len() <= MAX_NAME_BYTES {
+            format!("{prefix}.{name}")
+        } else {
+            // Keep the extension, which is what format-by-extension writers read.
+            let extension = target
+                .extension()
+                .map(|e| e.to_string_lossy().into_owned())
+                .filter(|e| prefix.len() + 1 + e.len() <= MAX_NAME_BYTES)
+                .map_or_else(String::new, |e| format!(".{e}"));
+            format!("{prefix}{extension}")
+        };
+        Self {
+            target: target.to_path_buf(),
+            temporary: target.with_file_name(temporary_name),
+            committed: false,
+        }
+    }
+
+    /// Where to write the contents.
+    pub fn path(&self) -> &Path {
+        &self.temporary
+    }
+
+    /// The final path.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    /// Flushes the temporary file to disk, renames it over the target and flushes the folder,
+    /// so the new name survives a power cut. Errors name the file they concern.
+    pub fn commit(mut self) -> Result<(), (PathBuf, std::io::Error)> {
+        std::fs::File::open(&self.temporary)
+            .and_then(|file| file.sync_all())
+            .map_err(|e| (self.temporary.clone(), e))?;
+        std::fs::rename(&self.temporary, &self.target).map_err(|e| (self.target.clone(), e))?;
+        self.committed = true;
+        sync_folder_of(&self.target);
+        Ok(())
+    }
+}
+
+impl Drop for StagedFile {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_file(&self.temporary);
+        }
+    }
+}
+
+/// Flushes the folder holding `path` (its entries, i.e. a rename into it). Best effort: not
+/// every platform can open a folder for this.
+fn sync_folder_of(path: &Path) {
+    let folder = match path.parent() {
+        Some(parent) if !parent.as_os_str().is_empty() => parent,
+        _ => Path::new("."),
+    };
+    if let Ok(folder) = std::fs::File::open(folder) {
+        let _ = folder.sync_all();
+    }
+}
+
+/// Writes `bytes` to `path` through a [`StagedFile`].
+pub fn write_staged(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
+    let staged = StagedFile::new(path);
+    std::fs::write(staged.path(), bytes).map_err(|e| DataError::io(staged.path(), e))?;
+    staged.commit().map_err(|(path, e)| DataError::io(&path, e))
 }
 
 /// Byte order of multi-byte values.
@@ -209,4 +305,47 @@ pub(crate) fn push_f32_le(out: &mut Vec<u8>, values: &[f32]) {
 /// Width × height × channels as a sample count, or `None` if it overflows.
 pub(crate) fn sample_count(width: usize, height: usize, channels: usize) -> Option<usize> {
     width.checked_mul(height)?.checked_mul(channels)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_committed_file_replaces_the_old_one_and_leaves_no_temporary() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("frame.json");
+        std::fs::write(&path, "old").unwrap();
+        write_staged(&path, b"new").unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "new");
+        let names: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(names.len(), 1, "only the target remains");
+    }
+
+    #[test]
+    fn an_uncommitted_file_is_removed_and_the_old_one_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("curves.png");
+        std::fs::write(&path, "old").unwrap();
+        let staged = StagedFile::new(&path);
+        std::fs::write(staged.path(), "half").unwrap();
+        assert!(staged.path().exists());
+        let temporary = staged.path().to_path_buf();
+        drop(staged);
+        assert!(!temporary.exists());
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "old");
+    }
+
+    #[test]
+    fn temporary_names_are_hidden_keep_the_extension_and_fit_the_name_limit() {
+        let short = StagedFile::new(Path::new("run/curves.png"));
+        let name = short.path().file_name().unwrap().to_string_lossy().into_owned();
+        assert!(name.starts_with('.') && name.ends_with(".curves.png"), "{name}");
+        assert_eq!(short.path().parent(), Some(Path::new("run")));
+        let long_name = format!("{}.safetensors", "x".repeat(240));
+        let long = StagedFile::new(&Path::new("final").join(&long_name));
+        let name = long.path().file_name().unwrap().to_string_lossy().into_owned();
+        assert!(name.len() <= MAX_NAME_BYTES && name.ends_with(".safetensors"), "{name}");
+        assert_ne!(long.path(), long.target());
+    }
 }

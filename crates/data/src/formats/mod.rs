@@ -18,8 +18,8 @@ pub mod rgb;
 pub mod sintel;
 
 pub use io::{
-    read_bounded, read_text_bounded, regular_file_length, Endian, MAX_DATA_FILE_BYTES,
-    MAX_TEXT_FILE_BYTES,
+    read_bounded, read_text_bounded, regular_file_length, write_staged, Endian, StagedFile,
+    MAX_DATA_FILE_BYTES, MAX_TEXT_FILE_BYTES,
 };
 
 use crate::error::DataError;

@@ -5,11 +5,11 @@ use std::path::Path;
 
 use tcod_data::formats::npy::write_npy;
 use tcod_data::formats::rgb::{to_rgb8, write_mask, write_rgb, write_rgb8};
-use tcod_fusion::colour_bar::colour_bar;
-use tcod_fusion::contact_sheet::{
+use tcod_pictures::colour_bar::colour_bar;
+use tcod_pictures::contact_sheet::{
     blit, contact_sheet, filled_rgb, titled, CAPTION_HEIGHT, SHEET_COLOUR,
 };
-use tcod_fusion::pictures::{colourise_depth, DepthRange};
+use tcod_pictures::panels::{colourise_depth, DepthRange};
 use tcod_geometry::{is_valid_depth, Image};
 
 use super::theta::ThetaSample;
@@ -111,7 +111,7 @@ fn with_bar_beside(sheet: &Image<u8>, range: &DepthRange) -> Image<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tcod_fusion::colour_bar::{colour_bar_width, strip_placement};
+    use tcod_pictures::colour_bar::{colour_bar_width, strip_placement};
 
     #[test]
     fn the_sheet_carries_the_depth_bar_whose_ends_are_the_ranges_colours() {

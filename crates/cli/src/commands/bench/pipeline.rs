@@ -9,16 +9,16 @@ use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use tcod_data::synth::generate::{plan_sequences, synthesize_frame, Preset, SynthOptions};
 use tcod_fusion::bundle::load_bundle;
-use tcod_fusion::{FusionConfig, OnlineFuser, StepTimings};
+use tcod_fusion::{fuse_frames, FusionConfig, InputFrame, OnlineFuser, StepTimings};
 use tcod_nets::{NormKind, SpatialFusionNet, TemporalFusionNet};
 
-use crate::commands::model::{device_arg, parse_size};
+use crate::commands::args::{device_arg, parse_size, Size};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Frame size HxW (the release evaluates ScanNet at 484x648).
-    #[arg(long, default_value = "484x648", value_parser = parse_size)]
-    size: (usize, usize),
+    /// Frame size WIDTHxHEIGHT (the release evaluates ScanNet at 648x484).
+    #[arg(long, default_value = "648x484", value_parser = parse_size)]
+    size: Size,
     /// Frames to fuse; the first (no prior to render) is not timed.
     #[arg(long, default_value_t = 4)]
     frames: usize,
@@ -42,7 +42,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.frames >= 2,
         "--frames must be at least 2 (the first frame is not timed)"
     );
-    let (height, width) = args.size;
+    let Size { width, height } = args.size;
     let device = device_arg(&args.device)?;
 
     // The input: one synthetic sequence (evaluation scenes), rendered before any timing.
@@ -91,17 +91,25 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .progress_chars("=> "),
     );
     progress.set_message("fusing");
-    let mut per_frame = Vec::new();
-    let mut points = 0;
-    for (i, frame) in frames.iter().enumerate() {
-        let rgb = frame.render.rgb.map(|&v| v as f32 / 255.0);
-        let out = fuser.step(&rgb, &frame.estimate, &frame.render.pose, &intrinsics)?;
-        if i > 0 {
-            per_frame.push(out.timings);
-        }
-        points = out.point_count;
-        progress.inc(1);
-    }
+    let run = fuse_frames(
+        &mut fuser,
+        frames.len(),
+        |i| -> anyhow::Result<InputFrame> {
+            let frame = &frames[i];
+            Ok(InputFrame {
+                name: frame.name.clone(),
+                rgb: frame.render.rgb.map(|&v| v as f32 / 255.0),
+                depth: frame.estimate.clone(),
+                pose: frame.render.pose,
+                intrinsics,
+            })
+        },
+        |_, _, _, _| {
+            progress.inc(1);
+            Ok(())
+        },
+    )?;
+    let (per_frame, points) = (run.timed, run.point_count);
     progress.finish_and_clear();
 
     let stages: [(&str, Stage); 7] = [
@@ -133,7 +141,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         println!(
-            "pipeline at {height}x{width} on {} ({} timed frames, {points} points at the end), median ms per frame:",
+            "pipeline at {width}x{height} on {} ({} timed frames, {points} points at the end), median ms per frame:",
             args.device,
             per_frame.len()
         );

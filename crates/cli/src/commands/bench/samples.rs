@@ -15,19 +15,19 @@ use tcod_train::samples::source::{FrameCache, NativeSource, SequenceSource};
 use tcod_train::samples::{SampleGenerator, SampleTimings};
 use tcod_train::Recipe;
 
-use crate::commands::model::parse_size;
+use crate::commands::args::{parse_size, Size};
 
 /// The stated target at 500×500 crops of 960×540 frames, with augmentation (issue 10).
 const TARGET_SAMPLES_PER_S: f64 = 50.0;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Crop size HxW.
+    /// Crop size WIDTHxHEIGHT.
     #[arg(long, default_value = "500x500", value_parser = parse_size)]
-    size: (usize, usize),
-    /// Frame size HxW of the generated sequence (FlyingThings3D's is 540x960).
-    #[arg(long, default_value = "540x960", value_parser = parse_size)]
-    frame: (usize, usize),
+    size: Size,
+    /// Frame size WIDTHxHEIGHT of the generated sequence (FlyingThings3D's is 960x540).
+    #[arg(long, default_value = "960x540", value_parser = parse_size)]
+    frame: Size,
     /// Frames of the generated sequence.
     #[arg(long, default_value_t = 12)]
     frames: usize,
@@ -51,12 +51,12 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.samples >= 1, "--samples must be at least 1");
-    let (crop_height, crop_width) = args.size;
+    let (crop_height, crop_width) = (args.size.height, args.size.width);
     let scratch = tempfile::tempdir().context("cannot create a temporary folder")?;
     let sequence_dir = match &args.sequence {
         Some(dir) => dir.clone(),
         None => {
-            let (height, width) = args.frame;
+            let (height, width) = (args.frame.height, args.frame.width);
             let options = SynthOptions {
                 sequences: 1,
                 frames: args.frames.max(2),

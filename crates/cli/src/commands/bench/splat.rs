@@ -1,6 +1,7 @@
 //! `tcod bench splat`: milliseconds per call of the splat renderer (s = 1 and s = 2) and of
 //! the association pass, on a random point cloud in front of the camera.
 
+use crate::commands::args::{parse_size, Size};
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::process::ExitCode;
@@ -18,7 +19,7 @@ pub struct Args {
     points: usize,
     /// Image size as WIDTHxHEIGHT.
     #[arg(long, default_value = "512x512", value_parser = parse_size)]
-    size: (usize, usize),
+    size: Size,
     /// Timed calls per measurement (after one untimed warm-up call); the median is reported.
     #[arg(long, default_value_t = 15)]
     repeats: usize,
@@ -31,22 +32,6 @@ pub struct Args {
 enum Format {
     Text,
     Json,
-}
-
-fn parse_size(text: &str) -> Result<(usize, usize), String> {
-    let (w, h) = text
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("size must look like 512x512, got {text:?}"))?;
-    let parse = |s: &str| {
-        s.trim()
-            .parse::<usize>()
-            .map_err(|e| format!("bad size {text:?}: {e}"))
-    };
-    let (w, h) = (parse(w)?, parse(h)?);
-    if w == 0 || h == 0 {
-        return Err(format!("size must be positive, got {text:?}"));
-    }
-    Ok((w, h))
 }
 
 /// SplitMix64: a tiny deterministic generator, so the benchmark needs no extra dependency.
@@ -136,7 +121,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if args.points == 0 || args.repeats == 0 {
         bail!("--points and --repeats must be positive");
     }
-    let (width, height) = args.size;
+    let Size { width, height } = args.size;
     let focal = width.max(height) as f64;
     let intrinsics = Intrinsics::new(
         focal,
@@ -253,15 +238,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn sizes_parse_and_bad_ones_are_refused() {
-        assert_eq!(parse_size("512x384"), Ok((512, 384)));
-        assert_eq!(parse_size("64X32"), Ok((64, 32)));
-        assert!(parse_size("512").is_err());
-        assert!(parse_size("0x4").is_err());
-        assert!(parse_size("ax4").is_err());
-    }
 
     #[test]
     fn random_points_land_in_front_of_the_camera_and_inside_the_image() {

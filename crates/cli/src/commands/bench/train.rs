@@ -13,7 +13,7 @@ use tcod_train::bench::{
 use tcod_train::recipe::Network;
 use tcod_train::step_profile::{profile_train_step, StepProfile};
 
-use crate::commands::model::{device_arg, parse_size};
+use crate::commands::args::{device_arg, parse_size, Size};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -23,9 +23,9 @@ pub struct Args {
     /// Samples per batch.
     #[arg(long, default_value_t = 4)]
     batch: usize,
-    /// Crop size HxW (any size: the steps pad to multiples of 16 internally).
+    /// Crop size WIDTHxHEIGHT (any size: the steps pad to multiples of 16 internally).
     #[arg(long, default_value = "128x128", value_parser = parse_size)]
-    size: (usize, usize),
+    size: Size,
     /// Device to train on (its autodiff version is used): flex, ndarray, wgpu, cuda[:N]
     /// (wgpu and cuda need the cargo features of the same name).
     #[arg(long, default_value = "flex")]
@@ -44,7 +44,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let (height, width) = args.size;
+    let Size { width, height } = args.size;
     // The sizes first, before the device is opened.
     check_sizes(args.batch, height, width, args.steps).map_err(flag_error)?;
     let options = TrainBenchOptions {
@@ -165,7 +165,7 @@ fn flag_error(error: TrainBenchError) -> anyhow::Error {
             height,
             width,
         } => anyhow::anyhow!(
-            "--batch {batch} at {height}x{width} is too large (over 2^31 values in one tensor)"
+            "--batch {batch} at {width}x{height} is too large (over 2^31 values in one tensor)"
         ),
         other => other.into(),
     }

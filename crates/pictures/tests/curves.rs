@@ -1,7 +1,7 @@
 //! `curves.png` from a `log.jsonl`: the series read back as logged, the picture written,
 //! decoded and showing the lines; malformed logs are errors naming the line.
 
-use tcod_train::curves::{read_log, render_curves, write_curves, CurvesError, CURVES_FILE};
+use tcod_pictures::curves::{read_log, render_curves, write_curves, CurvesError, CURVES_FILE};
 
 /// A Θ run's log as `RunLog` writes it: step lines every 10 steps, a validation line at steps
 /// 20 and 40, a null (non-finite) term.

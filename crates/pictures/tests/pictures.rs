@@ -4,14 +4,15 @@
 
 use std::path::Path;
 
-use tcod_fusion::animation::read_animated_png;
-use tcod_fusion::colour_bar::{colour_bar_width, strip_placement};
-use tcod_fusion::contact_sheet::{CAPTION_HEIGHT, GAP, TITLE_HEIGHT};
-use tcod_fusion::pictures::{
-    colourise_depth, comparison_frame, depth_picture, epi_picture, weights_picture, DepthMaps,
+use tcod_pictures::animation::read_animated_png;
+use tcod_pictures::colour_bar::{colour_bar_width, strip_placement};
+use tcod_pictures::contact_sheet::{CAPTION_HEIGHT, GAP, TITLE_HEIGHT};
+use tcod_pictures::panels::{
+    colourise_depth, comparison_frame, depth_picture, weights_picture, DepthMaps,
     DepthRange, FrameConsistency, Layout, PanelScale, MIN_PANEL_WIDTH,
 };
-use tcod_fusion::video::{ComparisonVideo, VideoSettings};
+use tcod_pictures::epi::{epi_panels, epi_picture, epi_range};
+use tcod_pictures::video::{ComparisonVideo, VideoSettings};
 use tcod_geometry::{DepthMap, Image};
 use tcod_metrics::epi::EpiSlices;
 
@@ -262,7 +263,7 @@ fn the_epi_picture_names_its_bands_and_row() {
     assert_eq!(layout.panels.len(), 3);
     let stretch = MIN_PANEL_WIDTH.div_ceil(W);
     let band = (W * stretch, 6 * 4);
-    let bands = slices.render_panels(4).unwrap();
+    let bands = epi_panels(&slices, epi_range(&slices), 4).unwrap();
     for (i, &(x, y)) in layout.panels.iter().enumerate() {
         assert_eq!(x, GAP);
         if i > 0 {
@@ -283,8 +284,9 @@ fn the_epi_picture_names_its_bands_and_row() {
         titles.is_multiple_of(TITLE_HEIGHT) && titles >= 2 * TITLE_HEIGHT,
         "{titles}"
     );
-    let (low, high) = slices.depth_range().unwrap();
-    let scale = tcod_fusion::colour_bar::ColourScale::depth(low, high);
+    let range = epi_range(&slices);
+    let (low, high) = (range.near, range.far);
+    let scale = range.scale();
     let (bx, by) = layout.bars[0];
     let strip = strip_placement(&scale, picture.height() - by - GAP, CAPTION_HEIGHT);
     let x = bx + strip.left + 1;

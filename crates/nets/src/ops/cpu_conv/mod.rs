@@ -22,7 +22,6 @@
 pub mod allocator;
 pub mod flex;
 mod kernel;
-pub mod profile;
 pub mod resample;
 mod stage;
 
@@ -70,7 +69,7 @@ pub struct ConvShape {
 pub enum ConvError {
     #[error("an empty dimension in {0:?}")]
     Empty(ConvShape),
-    #[error("kernel {kernel} is larger than the padded input {height}x{width}")]
+    #[error("kernel {kernel} is larger than the padded input {width}x{height}")]
     KernelTooLarge {
         kernel: usize,
         height: usize,

@@ -1,6 +1,6 @@
 //! Reflection padding and bilinear resizing written as index selections along one image axis
 //! at a time: the form autodiff and the GPU backends run (burn-flex inference uses
-//! [`crate::cpu_conv`]'s kernels instead).
+//! [`cpu_conv`](super::cpu_conv)'s kernels instead).
 //!
 //! Why selections: each one's backward is a single scatter-add into one zeroed tensor. The
 //! concatenations this replaces zeroed a full-size tensor per slice in the backward and summed
@@ -15,7 +15,7 @@ use burn::tensor::{Device, Int, Tensor, TensorData};
 
 /// Reflection padding by one pixel on every side (PyTorch's `ReflectionPad2d(1)`). When a
 /// side is one pixel long, whose reflection is undefined (16×16 inputs reach 1×1 at the U-Net's
-/// bottom), both axes repeat their edge pixels instead, as [`crate::cpu_conv`]'s staging does.
+/// bottom), both axes repeat their edge pixels instead, as [`cpu_conv`](super::cpu_conv)'s staging does.
 pub fn reflect_pad1(x: Tensor<4>) -> Tensor<4> {
     let [_, _, height, width] = x.dims();
     let repeat = height < 2 || width < 2;

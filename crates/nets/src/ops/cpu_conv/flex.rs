@@ -13,11 +13,11 @@
 use std::sync::atomic::{AtomicU8, Ordering};
 
 use burn::nn::conv::Conv2d;
-use burn::nn::PaddingConfig2d;
 use burn::tensor::{Bytes, DType, Shape, Tensor};
 use burn_flex::{Flex, FlexTensor, Layout};
 
 use super::{conv2d, resample, ConvShape, Padding};
+use crate::ops::conv::own_padding;
 
 /// 0: not decided yet (read `TCOD_CPU_CONV`), 1: on, 2: off.
 static STATE: AtomicU8 = AtomicU8::new(0);
@@ -67,23 +67,6 @@ fn flex_f32<const D: usize>(tensor: Tensor<D>) -> Option<FlexTensor> {
         Some(primitive)
     } else {
         Some(primitive.to_contiguous())
-    }
-}
-
-/// The padding `conv` applies itself, when it is the same on every side (`Same` counts for
-/// odd kernels at stride 1, where it is `(k−1)/2` all round).
-fn own_padding(conv: &Conv2d) -> Option<usize> {
-    match conv.padding {
-        PaddingConfig2d::Valid => Some(0),
-        PaddingConfig2d::Same if conv.kernel_size[0] % 2 == 1 => {
-            Some((conv.kernel_size[0] - 1) / 2)
-        }
-        PaddingConfig2d::Explicit(top, left, bottom, right)
-            if top == left && left == bottom && bottom == right =>
-        {
-            Some(top)
-        }
-        _ => None,
     }
 }
 

@@ -4,8 +4,8 @@
 //! burn's `GroupNorm` flattens each group into one axis and reduces it with a single
 //! `mean_dim`. Issue 17 found Θ and Φ wrong on burn-wgpu 0.22.1 exactly once a norm group holds
 //! more than 2¹⁸ elements, which points at a `mean_dim`/`sum_dim` over so long an axis
-//! (cubek-reduce 0.3.1); `crates/nets/tests/wgpu_reductions.rs` pins it (not yet run on a
-//! machine with its wgpu build at the time of writing). Reducing W, then H, then (layer norm) C gives the same
+//! (cubek-reduce 0.3.1); `crates/nets/tests/wgpu_reductions.rs` pins it and it measured the
+//! fault on lavapipe. Reducing W, then H, then (layer norm) C gives the same
 //! statistics — every partial mean covers the same number of elements — with no reduced axis
 //! longer than an image side, on every backend. The reproducing test is
 //! `crates/nets/tests/wgpu_reductions.rs`; once it passes with burn's `GroupNorm`, this module
@@ -13,8 +13,50 @@
 
 use burn::module::{Module, Param};
 use burn::tensor::{Device, Tensor};
+use serde::{Deserialize, Serialize};
 
-use crate::layers::{NormKind, NORM_EPSILON};
+/// ε of every normalisation layer (PyTorch's default).
+pub const NORM_EPSILON: f64 = 1e-5;
+
+/// How a U-Net normalises its activations. Both have one scale and one shift per channel, so
+/// the parameter count and the checkpoint layout are the same either way; the choice is stored
+/// next to the weights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NormKind {
+    /// Group norm with one group: statistics over C×H×W (what the release uses everywhere).
+    #[default]
+    Layer,
+    /// Statistics per channel over H×W (what the paper describes for Φ).
+    Instance,
+}
+
+impl NormKind {
+    /// The name used in manifests and safetensors metadata.
+    pub fn name(self) -> &'static str {
+        match self {
+            NormKind::Layer => "layer",
+            NormKind::Instance => "instance",
+        }
+    }
+
+    /// Parses the name written by [`NormKind::name`].
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "layer" => Some(NormKind::Layer),
+            "instance" => Some(NormKind::Instance),
+            _ => None,
+        }
+    }
+
+    /// The group count of the group norm that implements this normalisation.
+    pub fn groups(self, channels: usize) -> usize {
+        match self {
+            NormKind::Layer => 1,
+            NormKind::Instance => channels,
+        }
+    }
+}
 
 /// An affine normalisation of `[N, C, H, W]` activations: one scale `gamma` and one shift
 /// `beta` per channel, statistics per sample over C×H×W (layer) or per channel over H×W
@@ -39,11 +81,11 @@ impl GroupNorm {
 
     /// `(x − mean) / sqrt(var + ε) · gamma + beta`, with the biased variance as PyTorch uses.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        crate::step_profile::observe(
+        crate::profile::step::observe(
             "norm",
             || {
                 let [_, channels, height, width] = x.dims();
-                format!("{} norm {channels}ch @{height}x{width}", self.kind.name())
+                format!("{} norm {channels}ch @{width}x{height}", self.kind.name())
             },
             &[&x],
             || {

@@ -9,8 +9,9 @@ use std::path::{Path, PathBuf};
 use plotters::coord::combinators::IntoLogRange;
 use plotters::prelude::*;
 use serde_json::Value;
-use tcod_fusion::font::{draw_text, line_height, text_width};
-use tcod_fusion::plot_canvas::PlotCanvas;
+use crate::font::{draw_text, line_height, text_width};
+use crate::plot_canvas::PlotCanvas;
+use tcod_data::formats::StagedFile;
 use tcod_geometry::Image;
 
 /// The picture's file name in a run folder.
@@ -397,16 +398,15 @@ pub fn write_curves(run: &Path, title: &str, depth_space: &str) -> Result<PathBu
     let curves = read_log(&run.join("log.jsonl"))?;
     let picture = render_curves(&curves, title, depth_space)?;
     let path = run.join(CURVES_FILE);
-    let partial = run.join(format!(".{CURVES_FILE}.partial.png"));
-    tcod_data::formats::rgb::write_rgb8(&partial, &picture).map_err(|source| {
+    let staged = StagedFile::new(&path);
+    tcod_data::formats::rgb::write_rgb8(staged.path(), &picture).map_err(|source| {
         CurvesError::Write {
             path: path.clone(),
             source,
         }
     })?;
-    std::fs::rename(&partial, &path).map_err(|source| CurvesError::Io {
-        path: path.clone(),
-        source,
-    })?;
+    staged
+        .commit()
+        .map_err(|(path, source)| CurvesError::Io { path, source })?;
     Ok(path)
 }

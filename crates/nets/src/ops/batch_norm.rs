@@ -11,7 +11,7 @@
 use burn::module::{Flag, Module, Param, RunningState};
 use burn::tensor::{Device, Tensor};
 
-use crate::layers::NORM_EPSILON;
+use super::norm::NORM_EPSILON;
 
 /// Momentum of the running statistics (PyTorch's default).
 pub const BATCH_NORM_MOMENTUM: f64 = 0.1;

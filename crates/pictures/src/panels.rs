@@ -1,19 +1,19 @@
 //! Pictures of a fused frame for people, every panel named and every colour explained by a
 //! colour bar: RGB | input depth | prior | output depth (| ground truth) with one depth scale
 //! for the whole sequence, so colours change only where the depth does; α | β | γ on a 0–1
-//! scale; EPI slices; and the frames of the side-by-side comparison video.
+//! scale; and the frames of the side-by-side comparison video.
 //!
 //! Small frames are enlarged (nearest neighbour, by an integer factor) so captions fit and a
 //! person can see the pixels; large ones are shrunk (box average) to keep a row under
 //! [`MAX_ROW_WIDTH`].
 
 use tcod_geometry::{is_valid_depth, DepthMap, Image};
-use tcod_metrics::epi::{EpiError, EpiSlices};
 
 use crate::colour_bar::{colour_bar, colour_bar_width, ColourScale};
 use crate::contact_sheet::{
     blit, filled_rgb, labelled, titled, titled_with_sizes, CAPTION_HEIGHT, GAP, SHEET_COLOUR,
 };
+use crate::file::write_png;
 use crate::font::text_width;
 
 /// Panels narrower than this are enlarged (up to [`MAX_ENLARGEMENT`]×).
@@ -299,7 +299,7 @@ pub fn with_titles(picture: &Image<u8>, lines: &[&str]) -> Image<u8> {
 }
 
 /// Moves every origin of `layout` down by `rows` (title bars added above).
-fn shifted(mut layout: Layout, rows: usize) -> Layout {
+pub(crate) fn shifted(mut layout: Layout, rows: usize) -> Layout {
     for origin in layout.panels.iter_mut().chain(layout.bars.iter_mut()) {
         origin.1 += rows;
     }
@@ -402,14 +402,17 @@ pub fn weights_picture(
     (titled, shifted(layout, rows))
 }
 
-/// The bound of β for its colour scale: `max_w` (w_p in units of ρ), or 1 when the prior's
-/// confidence is normalised; α and γ lie in [0, 1].
-pub fn beta_bound(config: &crate::FusionConfig) -> f32 {
-    if config.normalise_prior_confidence {
-        1.0
-    } else {
-        config.max_confidence
-    }
+/// What the fusion made of one frame, as its pictures show it.
+#[derive(Clone, Copy, Debug)]
+pub struct FusedMaps<'a> {
+    /// The prior rendered from the point cloud.
+    pub prior: &'a DepthMap,
+    /// The fused output depth.
+    pub fused: &'a DepthMap,
+    /// Θ's weight of the input, and Φ's confidences.
+    pub alpha: &'a Image<f32>,
+    pub beta: &'a Image<f32>,
+    pub gamma: &'a Image<f32>,
 }
 
 /// Writes `DIR/NAME.png` (RGB | input | prior | fused (| ground truth), depth bar) and
@@ -421,16 +424,16 @@ pub fn write_frame_pictures(
     (index, count): (usize, usize),
     rgb: &Image<f32>,
     input: &DepthMap,
-    out: &crate::FrameOutput,
+    out: FusedMaps,
     truth: Option<&DepthMap>,
     range: DepthRange,
     beta_max: f32,
-) -> Result<(), crate::picture_error::PictureError> {
+) -> Result<(), crate::error::PictureError> {
     let maps = DepthMaps {
         rgb,
         input,
-        prior: Some(&out.prior_depth),
-        output: &out.fused,
+        prior: Some(out.prior),
+        output: out.fused,
         truth,
     };
     let title = format!(
@@ -438,64 +441,12 @@ pub fn write_frame_pictures(
         index + 1
     );
     let (depths, _) = depth_picture(&maps, range, &title);
-    let write = |path: std::path::PathBuf, picture: &Image<u8>| {
-        tcod_data::formats::rgb::write_rgb8(&path, picture)
-            .map_err(crate::picture_error::PictureError::from)
-    };
-    write(dir.join(format!("{name}.png")), &depths)?;
+    write_png(&dir.join(format!("{name}.png")), &depths)?;
     let title = format!(
         "frame {name}: α = Θ's weight of the input (1 = moved or no prior); β, γ = Φ's confidences"
     );
-    let (weights, _) = weights_picture(&out.alpha, &out.beta, &out.gamma, beta_max, &title);
-    write(dir.join(format!("{name}_weights.png")), &weights)
-}
-
-/// Columns stretched `k`-fold (EPI bands keep their time axis, `rows_per_frame` per frame).
-fn stretch_columns(image: &Image<u8>, k: usize) -> Image<u8> {
-    let k = k.max(1);
-    Image::from_fn(
-        image.width() * k,
-        image.height(),
-        image.channels(),
-        |x, y, c| image.get(x / k, y, c),
-    )
-}
-
-/// The EPI picture: the bands of input, `output_label` and ground truth top to bottom, each
-/// named, with the depth colour bar of the slices' range and a title naming the row and the
-/// axes.
-pub fn epi_picture(
-    slices: &EpiSlices,
-    rows_per_frame: usize,
-    output_label: &str,
-) -> Result<(Image<u8>, Layout), EpiError> {
-    let [input, output, truth] = slices.render_panels(rows_per_frame)?;
-    let (low, high) = slices.depth_range().unwrap_or((0.0, 1.0));
-    let stretch = match PanelScale::for_row(input.width(), 1) {
-        PanelScale::Enlarge(k) => k,
-        PanelScale::Shrink(_) => 1,
-    };
-    let panels = [
-        Panel::new(INPUT_LABEL, stretch_columns(&input, stretch)),
-        Panel::new(output_label, stretch_columns(&output, stretch)),
-        Panel::new(TRUTH_LABEL, stretch_columns(&truth, stretch)),
-    ];
-    let (sheet, layout) = arrange(&panels, Direction::Column, &[ColourScale::depth(low, high)]);
-    let first = format!("EPI of image row {}", slices.row());
-    let second = format!(
-        "x across, time down: {} frames, {} px each",
-        slices.frames(),
-        rows_per_frame.max(1)
-    );
-    let lines = [
-        first.as_str(),
-        second.as_str(),
-        "smooth streaks = steady depth",
-        "horizontal stripes = flicker",
-    ];
-    let titled = with_titles(&sheet, &lines);
-    let rows = titled.height() - sheet.height();
-    Ok((titled, shifted(layout, rows)))
+    let (weights, _) = weights_picture(out.alpha, out.beta, out.gamma, beta_max, &title);
+    write_png(&dir.join(format!("{name}_weights.png")), &weights)
 }
 
 /// Per-frame temporal consistency shown in a comparison frame's caption: OPW (metres) of
@@ -558,7 +509,7 @@ pub fn comparison_frame(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use tcod_metrics::epi::jet;
+    use crate::colour_map::jet;
 
     #[test]
     fn range_ignores_outliers_and_invalid_depths() {

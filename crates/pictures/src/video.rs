@@ -17,8 +17,8 @@ use tcod_metrics::source::SequenceFrames;
 use tcod_metrics::temporal::warp_consistency;
 
 use crate::animation::{AnimatedPng, Mp4Writer};
-use crate::picture_error::PictureError;
-use crate::pictures::{comparison_frame, DepthRange, FrameConsistency, PanelScale};
+use crate::error::PictureError;
+use crate::panels::{comparison_frame, DepthRange, FrameConsistency, PanelScale};
 
 /// Frames per second of the comparisons: slow enough to follow a flickering region.
 pub const DEFAULT_FPS: f32 = 8.0;

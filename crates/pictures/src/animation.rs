@@ -3,29 +3,18 @@
 //! the colours of a frame are exactly those of its picture (a GIF's 256-colour palettes would
 //! add a flicker of their own); and MP4 through an `ffmpeg` found on PATH.
 //!
-//! Both are written beside their path as `.NAME.partial` and renamed when complete, so a run
-//! that fails midway never leaves a truncated file under the final name.
+//! Both are written beside their path through tcod-data's [`StagedFile`] and renamed when
+//! complete, so a run that fails midway never leaves a truncated file under the final name.
 
-use std::ffi::OsString;
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Stdio};
 
+use tcod_data::formats::StagedFile;
 use tcod_geometry::Image;
 
-use crate::picture_error::PictureError;
-
-/// The hidden file an animation is written to before it is complete.
-fn partial_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map_or_else(|| OsString::from("animation"), |n| n.to_os_string());
-    let mut hidden = OsString::from(".");
-    hidden.push(name);
-    hidden.push(".partial");
-    path.with_file_name(hidden)
-}
+use crate::error::PictureError;
 
 fn io_error(path: &Path) -> impl FnOnce(std::io::Error) -> PictureError + '_ {
     move |source| PictureError::Io {
@@ -44,7 +33,7 @@ fn frame_delay(fps: f32) -> (u16, u16) {
 /// An animated PNG being written, one RGB frame at a time, all of one size.
 pub struct AnimatedPng {
     path: PathBuf,
-    partial: PathBuf,
+    staged: StagedFile,
     writer: png::Writer<BufWriter<File>>,
     size: (usize, usize),
     announced: usize,
@@ -64,8 +53,8 @@ impl AnimatedPng {
         if frames == 0 || !(fps > 0.0 && fps.is_finite()) {
             return Err(PictureError::BadSettings { frames, fps });
         }
-        let partial = partial_path(path);
-        let file = File::create(&partial).map_err(io_error(&partial))?;
+        let staged = StagedFile::new(path);
+        let file = File::create(staged.path()).map_err(io_error(staged.path()))?;
         let encode = |source| PictureError::Encode {
             path: path.to_path_buf(),
             source,
@@ -82,7 +71,7 @@ impl AnimatedPng {
         let writer = encoder.write_header().map_err(encode)?;
         Ok(Self {
             path: path.to_path_buf(),
-            partial,
+            staged,
             writer,
             size: (width, height),
             announced: frames,
@@ -119,7 +108,7 @@ impl AnimatedPng {
     /// Completes the file (every announced frame must have been pushed) and gives it its name.
     pub fn finish(self) -> Result<PathBuf, PictureError> {
         if self.written != self.announced {
-            let _ = std::fs::remove_file(&self.partial);
+            // Dropping the staged file removes it.
             return Err(PictureError::MissingFrames {
                 path: self.path,
                 written: self.written,
@@ -132,7 +121,9 @@ impl AnimatedPng {
                 path: self.path.clone(),
                 source,
             })?;
-        std::fs::rename(&self.partial, &self.path).map_err(io_error(&self.path))?;
+        self.staged
+            .commit()
+            .map_err(|(path, source)| PictureError::Io { path, source })?;
         Ok(self.path)
     }
 }
@@ -214,7 +205,7 @@ pub fn find_ffmpeg() -> Option<PathBuf> {
 /// input (frames padded to even sizes, as H.264's 4:2:0 needs).
 pub struct Mp4Writer {
     path: PathBuf,
-    partial: PathBuf,
+    staged: StagedFile,
     child: Child,
     stdin: Option<ChildStdin>,
     size: (usize, usize),
@@ -229,7 +220,7 @@ impl Mp4Writer {
             status: "not found".into(),
             stderr: "no ffmpeg on PATH; write an animated PNG (.png) instead".into(),
         })?;
-        let partial = partial_path(path);
+        let staged = StagedFile::new(path);
         let mut child = Command::new(ffmpeg)
             .args([
                 "-y",
@@ -246,7 +237,7 @@ impl Mp4Writer {
             .arg(format!("{fps}"))
             .args(["-i", "-", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2"])
             .args(["-pix_fmt", "yuv420p", "-f", "mp4"])
-            .arg(&partial)
+            .arg(staged.path())
             .stdin(Stdio::piped())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
@@ -255,7 +246,7 @@ impl Mp4Writer {
         let stdin = child.stdin.take();
         Ok(Self {
             path: path.to_path_buf(),
-            partial,
+            staged,
             child,
             stdin,
             size: (width, height),
@@ -292,7 +283,7 @@ impl Mp4Writer {
         if let Some(mut pipe) = self.child.stderr.take() {
             let _ = pipe.read_to_string(&mut stderr);
         }
-        let _ = std::fs::remove_file(&self.partial);
+        let _ = std::fs::remove_file(self.staged.path());
         PictureError::Ffmpeg {
             path: self.path.clone(),
             status,
@@ -307,7 +298,9 @@ impl Mp4Writer {
         if !status.success() || self.written == 0 {
             return Err(self.failure());
         }
-        std::fs::rename(&self.partial, &self.path).map_err(io_error(&self.path))?;
+        self.staged
+            .commit()
+            .map_err(|(path, source)| PictureError::Io { path, source })?;
         Ok(self.path)
     }
 }
@@ -315,6 +308,10 @@ impl Mp4Writer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn files_in(dir: &Path) -> usize {
+        std::fs::read_dir(dir).unwrap().count()
+    }
 
     fn frame(t: usize) -> Image<u8> {
         Image::from_fn(9, 5, 3, |x, y, c| (x * 20 + y * 7 + c * 3 + t * 31) as u8)
@@ -337,7 +334,7 @@ mod tests {
         }
         assert!((back.frame_seconds - 0.1).abs() < 1e-9);
         assert_eq!(back.plays, 0);
-        assert!(!partial_path(&path).exists());
+        assert_eq!(files_in(dir.path()), 1, "no temporary file left");
     }
 
     #[test]
@@ -363,7 +360,7 @@ mod tests {
             ),
             "{error}"
         );
-        assert!(!path.exists() && !partial_path(&path).exists());
+        assert!(!path.exists() && files_in(dir.path()) == 0);
         assert!(matches!(
             AnimatedPng::create(&path, 9, 5, 0, 10.0),
             Err(PictureError::BadSettings { .. })

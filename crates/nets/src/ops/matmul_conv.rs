@@ -11,9 +11,10 @@
 //! memory traffic than they save, so only small `C_in·k²` take this path.
 
 use burn::nn::conv::Conv2d;
-use burn::nn::PaddingConfig2d;
 use burn::tensor::ops::PadMode;
 use burn::tensor::{Device, Tensor};
+
+use crate::ops::conv::own_padding;
 
 /// The largest `C_in·k²` written as a matrix product (Θ's tower convolutions with 2–8 input
 /// channels at 3×3; every 1×1 convolution takes the path whatever its channels).
@@ -33,21 +34,6 @@ pub fn applies(conv: &Conv2d, x: &Tensor<4>) -> bool {
         && kernel_h % 2 == 1
         && (kernel_h == 1 || channels_in * kernel_h * kernel_w <= MAX_TAPS)
         && own_padding(conv).is_some()
-}
-
-/// The zero padding `conv` applies on every side, when it is the same on all of them.
-fn own_padding(conv: &Conv2d) -> Option<usize> {
-    let kernel = conv.kernel_size[0];
-    match conv.padding {
-        PaddingConfig2d::Valid => Some(0),
-        PaddingConfig2d::Same => Some((kernel - 1) / 2),
-        PaddingConfig2d::Explicit(top, left, bottom, right)
-            if top == left && left == bottom && bottom == right =>
-        {
-            Some(top)
-        }
-        _ => None,
-    }
 }
 
 /// `conv.forward(x)` as a matrix product (call only where [`applies`] holds).
@@ -95,6 +81,7 @@ pub fn conv2d(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
 mod tests {
     use super::*;
     use burn::nn::conv::Conv2dConfig;
+    use burn::nn::PaddingConfig2d;
     use burn::tensor::Distribution;
 
     fn values(t: Tensor<4>) -> Vec<f32> {

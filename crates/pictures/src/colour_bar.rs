@@ -1,15 +1,11 @@
 //! Colour scales of the pictures and the colour bar that explains one: a vertical strip from
 //! the scale's maximum (top) to its minimum (bottom) with the values at five ticks, its title
 //! (quantity and unit) above and, for maps with holes, what black means below.
-//!
-//! Depth uses jet (blue = near, red = far; its hue changes fast everywhere, so the small depth
-//! changes between frames that flicker is made of stay visible); weights in [0, 1] use
-//! viridis (dark purple = 0, yellow = 1), so the two kinds of panel cannot be mistaken.
+//! Depth uses jet and weights viridis ([`crate::colour_map`]).
 
-use plotters::prelude::{ColorMap, ViridisRGB};
 use tcod_geometry::Image;
-use tcod_metrics::epi::jet;
 
+pub use crate::colour_map::ColourMap;
 use crate::font::{draw_text, line_height, text_width};
 
 /// Colour of values with no data (invalid depth, NaN).
@@ -29,33 +25,6 @@ const MARGIN: usize = 6;
 const TICK_LABEL_OFFSET: usize = 7;
 /// Ticks along the strip, both ends included.
 const TICKS: usize = 5;
-
-/// Which colour map a scale uses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ColourMap {
-    /// Blue → cyan → yellow → red (depth).
-    Jet,
-    /// Dark purple → teal → yellow (weights).
-    Viridis,
-}
-
-impl ColourMap {
-    /// The colour at `t` in [0, 1] (clamped).
-    pub fn colour(self, t: f32) -> [u8; 3] {
-        let t = if t.is_finite() {
-            t.clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        match self {
-            ColourMap::Jet => jet(t),
-            ColourMap::Viridis => {
-                let c = ViridisRGB.get_color(t);
-                [c.0, c.1, c.2]
-            }
-        }
-    }
-}
 
 /// Values `low..=high` mapped to colours, with the title of its colour bar.
 #[derive(Clone, Debug, PartialEq)]
@@ -242,6 +211,7 @@ pub fn colour_bar(scale: &ColourScale, height: usize, header: usize) -> Image<u8
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::colour_map::jet;
 
     #[test]
     fn scales_map_their_ends_to_the_maps_ends() {

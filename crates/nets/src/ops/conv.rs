@@ -1,0 +1,105 @@
+//! Which implementation runs a network convolution.
+//!
+//! Every convolution of Θ and Φ goes through [`reflect_conv`] (an `rconv`: one pixel of
+//! reflection, then a valid 3×3) or [`zero_pad_conv`] (the convolution's own zero padding). On
+//! each call one of four paths is taken, the first that applies:
+//!
+//! | where | path | why |
+//! |---|---|---|
+//! | burn-flex, no autodiff | [`cpu_conv`](super::cpu_conv)'s kernel, padding folded into its staging | burn-flex's im2col + gemm leaves most FMA units idle at 24–96 channels |
+//! | burn-flex, autodiff, few input taps | [`matmul_conv`](super::matmul_conv) | burn-flex's weight gradient for 2–8 input channels is 5–50× the forward |
+//! | burn-flex, autodiff, otherwise | burn's `Conv2d::forward` | |
+//! | any other backend | burn's convolution without bias, the bias expanded explicitly | burn-wgpu's one-axis sum over N·H·W is wrong past 2¹⁸ values (the bias gradient) |
+//!
+//! The reflection of the last three paths is [`gather::reflect_pad1`](super::gather::reflect_pad1).
+
+// The seam hands the caller's tensor back untouched on `Err`; boxing it would cost an
+// allocation per layer for nothing.
+#![allow(clippy::result_large_err)]
+
+use burn::nn::conv::Conv2d;
+use burn::nn::PaddingConfig2d;
+use burn::tensor::{Device, Tensor};
+
+use super::{cpu_conv, matmul_conv};
+use crate::layers::reflect_pad1;
+use crate::profile::{observe_module, record};
+
+/// Runs an `rconv`: reflection padding by one pixel, then the unpadded 3×3 convolution.
+pub fn reflect_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    let label = conv_label(conv, &x);
+    match record(&label, || cpu_conv::flex::try_conv2d(conv, x, true)) {
+        Ok(y) => y,
+        Err(x) => {
+            let padded = reflect_pad1(x);
+            observe_module("conv", &label, &padded, conv, training_conv);
+            record(&label, || training_conv(conv, padded))
+        }
+    }
+}
+
+/// Runs a convolution with its own (zero) padding, e.g. a
+/// [`same_conv`](crate::layers::same_conv).
+pub fn zero_pad_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    let label = conv_label(conv, &x);
+    record(&label, || match cpu_conv::flex::try_conv2d(conv, x, false) {
+        Ok(y) => y,
+        Err(x) => {
+            observe_module("conv", &label, &x, conv, training_conv);
+            training_conv(conv, x)
+        }
+    })
+}
+
+/// The padding `conv` applies itself, when it is the same on every side (`Same` counts for
+/// odd kernels at stride 1, where it is `(k−1)/2` all round).
+pub(crate) fn own_padding(conv: &Conv2d) -> Option<usize> {
+    match conv.padding {
+        PaddingConfig2d::Valid => Some(0),
+        PaddingConfig2d::Same if conv.kernel_size[0] % 2 == 1 => {
+            Some((conv.kernel_size[0] - 1) / 2)
+        }
+        PaddingConfig2d::Explicit(top, left, bottom, right)
+            if top == left && left == bottom && bottom == right =>
+        {
+            Some(top)
+        }
+        _ => None,
+    }
+}
+
+/// The last three paths of the table: everything but the CPU inference kernel.
+fn training_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    if matmul_conv::applies(conv, &x) {
+        matmul_conv::conv2d(conv, x)
+    } else if x.device().without_autodiff() == Device::flex() {
+        conv.forward(x)
+    } else {
+        conv_with_expanded_bias(conv, x)
+    }
+}
+
+/// burn's convolution without its bias, then the bias expanded explicitly. burn computes a
+/// convolution's bias gradient as one sum over N·H·W values, and burn-wgpu reduces an axis
+/// that long wrongly beyond 2¹⁸ (issue 17; `tests/wgpu_reductions.rs` measured the bias
+/// gradient 6 % off over 4×256×272 values) — a batch of 4 at 256×256; `expand`'s gradient
+/// sums one axis at a time.
+fn conv_with_expanded_bias(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    let Some(bias) = &conv.bias else {
+        return conv.forward(x);
+    };
+    let without_bias = Conv2d {
+        bias: None,
+        ..conv.clone()
+    };
+    let y = without_bias.forward(x);
+    let dims = y.dims();
+    y + bias.val().reshape([1, dims[1], 1, 1]).expand(dims)
+}
+
+/// `conv 3x3 52→24 @512x512`: how `--profile` names a convolution.
+fn conv_label(conv: &Conv2d, x: &Tensor<4>) -> String {
+    let [_, channels_in, height, width] = x.dims();
+    let [channels_out, _, kernel, _] = conv.weight.dims();
+    format!("conv {kernel}x{kernel} {channels_in}→{channels_out} @{width}x{height}")
+}
