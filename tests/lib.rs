@@ -1,4 +1,5 @@
-//! Helpers shared by the end-to-end tests: where the `tcod` binary and `../shared` are.
+//! Helpers shared by the end-to-end tests: where the `tcod` binary and `../shared` are, running
+//! it, the synth → export set-up most tests start from, and reading what it writes.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -36,4 +37,79 @@ pub fn tcod(args: &[&str]) -> Output {
 pub fn shared_dir() -> Option<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared");
     dir.is_dir().then(|| dir.canonicalize().unwrap_or(dir))
+}
+
+/// Runs `tcod` and returns its whole output, failing the test with its messages when it does
+/// not exit 0.
+pub fn run_ok_output(args: &[&str]) -> Output {
+    let output = tcod(args);
+    assert!(
+        output.status.success(),
+        "tcod {args:?} failed ({}):\n{}\n{}",
+        output.status,
+        String::from_utf8_lossy(&output.stderr),
+        String::from_utf8_lossy(&output.stdout)
+    );
+    output
+}
+
+/// Runs `tcod`, which must exit 0, and returns its standard output.
+pub fn run_ok(args: &[&str]) -> String {
+    String::from_utf8_lossy(&run_ok_output(args).stdout).into_owned()
+}
+
+/// `tcod synth` of one quickstart sequence of `frames` frames at `size` (`WxH`) from `seed`
+/// under `root/syn`; returns the sequence's folder.
+pub fn synth_sequence(root: &Path, frames: usize, size: &str, seed: u64) -> PathBuf {
+    let out = root.join("syn");
+    run_ok(&[
+        "synth",
+        "--out",
+        path_str(&out),
+        "--sequences",
+        "1",
+        "--frames",
+        &frames.to_string(),
+        "--size",
+        size,
+        "--seed",
+        &seed.to_string(),
+    ]);
+    out.join("quickstart_0000")
+}
+
+/// `tcod export --random-init` into `root/bundle`: a bundle of untrained networks; returns it.
+pub fn random_bundle(root: &Path) -> PathBuf {
+    let bundle = root.join("bundle");
+    run_ok(&["export", "--random-init", "--out", path_str(&bundle)]);
+    bundle
+}
+
+/// A path as the `&str` an argument list needs (test paths are UTF-8).
+pub fn path_str(path: &Path) -> &str {
+    path.to_str().expect("test paths are UTF-8")
+}
+
+/// The values of a little-endian float32 `.npy` in C order (version 1 or 2 header), as tcod
+/// writes depth.
+pub fn read_npy_f32(path: &Path) -> Vec<f32> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(&bytes[..6], b"\x93NUMPY", "{}: not an npy file", path.display());
+    let (header_length, start) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        _ => (
+            u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
+            12,
+        ),
+    };
+    let header = String::from_utf8_lossy(&bytes[start..start + header_length]);
+    assert!(
+        header.contains("'descr': '<f4'") && header.contains("'fortran_order': False"),
+        "{}: {header}",
+        path.display()
+    );
+    bytes[start + header_length..]
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect()
 }

@@ -3,28 +3,7 @@
 //! input is an error naming the file or the missing option.
 
 use serde_json::Value;
-use std::path::Path;
-use tcod_e2e::{shared_dir, tcod};
-
-/// The float32 values of a little-endian `.npy` file (version 1 or 2 header).
-fn read_npy_f32(path: &Path) -> Vec<f32> {
-    let bytes = std::fs::read(path).unwrap();
-    assert_eq!(&bytes[..6], b"\x93NUMPY", "{}", path.display());
-    let (header_len, start) = if bytes[6] == 1 {
-        (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10)
-    } else {
-        (
-            u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize,
-            12,
-        )
-    };
-    let header = String::from_utf8_lossy(&bytes[start..start + header_len]);
-    assert!(header.contains("<f4"), "{header}");
-    bytes[start + header_len..]
-        .chunks_exact(4)
-        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
-        .collect()
-}
+use tcod_e2e::{read_npy_f32, shared_dir, tcod};
 
 #[test]
 fn the_scannet_sample_converts_to_a_sequence_that_passes_the_check() {

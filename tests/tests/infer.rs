@@ -2,17 +2,7 @@
 
 use std::path::Path;
 
-use tcod_e2e::tcod;
-
-fn run_ok(args: &[&str]) -> String {
-    let output = tcod(args);
-    assert!(
-        output.status.success(),
-        "tcod {args:?} failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    String::from_utf8(output.stdout).unwrap()
-}
+use tcod_e2e::{random_bundle, run_ok, synth_sequence, tcod};
 
 /// Checks a binary little-endian PLY by hand (header, then 19-byte records: xyz f32, rgb u8,
 /// confidence f32) and returns its vertex count and confidences.
@@ -82,23 +72,8 @@ fn npy_shape(path: &Path) -> String {
 fn infer_writes_every_requested_output_and_a_valid_point_cloud() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path();
-    let syn = root.join("syn");
-    run_ok(&[
-        "synth",
-        "--out",
-        syn.to_str().unwrap(),
-        "--sequences",
-        "1",
-        "--frames",
-        "5",
-        "--size",
-        "64x48",
-        "--seed",
-        "9",
-    ]);
-    let sequence = syn.join("quickstart_0000");
-    let bundle = root.join("bundle");
-    run_ok(&["export", "--random-init", "--out", bundle.to_str().unwrap()]);
+    let sequence = synth_sequence(root, 5, "64x48", 9);
+    let bundle = random_bundle(root);
     let out = root.join("out");
     let stdout = run_ok(&[
         "infer",
@@ -238,25 +213,6 @@ fn the_bundle_settings_are_used_and_bad_inputs_are_named() {
     assert!(String::from_utf8_lossy(&output.stderr).contains("fusion.toml"));
 }
 
-/// Synthesises a small sequence under `root` and returns its directory.
-fn small_sequence(root: &Path, frames: &str) -> std::path::PathBuf {
-    let syn = root.join("syn");
-    run_ok(&[
-        "synth",
-        "--out",
-        syn.to_str().unwrap(),
-        "--sequences",
-        "1",
-        "--frames",
-        frames,
-        "--size",
-        "64x48",
-        "--seed",
-        "5",
-    ]);
-    syn.join("quickstart_0000")
-}
-
 fn infer_point_count(sequence: &Path, bundle: &Path, out: &Path) -> u64 {
     run_ok(&[
         "infer",
@@ -278,7 +234,7 @@ fn infer_point_count(sequence: &Path, bundle: &Path, out: &Path) -> u64 {
 fn export_packages_checkpoints_in_half_precision() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path();
-    let sequence = small_sequence(root, "2");
+    let sequence = synth_sequence(root, 2, "64x48", 5);
     let random = root.join("random");
     run_ok(&["export", "--random-init", "--out", random.to_str().unwrap()]);
     // The random bundle's safetensors stand in for trained checkpoints.
@@ -326,7 +282,7 @@ fn infer_accepts_a_bundle_imported_from_the_release_layout() {
     let parity = shared.join("reference/parity");
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path();
-    let sequence = small_sequence(root, "2");
+    let sequence = synth_sequence(root, 2, "64x48", 5);
     let bundle = root.join("release");
     run_ok(&[
         "model",

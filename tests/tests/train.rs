@@ -3,18 +3,7 @@
 
 use std::path::Path;
 
-use tcod_e2e::tcod;
-
-fn run_ok(args: &[&str]) -> String {
-    let output = tcod(args);
-    assert!(
-        output.status.success(),
-        "tcod {args:?} failed: {}\n{}",
-        String::from_utf8_lossy(&output.stderr),
-        String::from_utf8_lossy(&output.stdout)
-    );
-    String::from_utf8(output.stdout).unwrap()
-}
+use tcod_e2e::{run_ok, tcod};
 
 fn tiny_recipe(dir: &Path, network: &str) -> std::path::PathBuf {
     let text = format!(

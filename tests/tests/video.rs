@@ -6,15 +6,11 @@ use std::fs::File;
 use std::io::BufReader;
 use std::path::Path;
 
-use tcod_e2e::tcod;
+use tcod_e2e::{random_bundle, run_ok_output, synth_sequence, tcod};
 
+/// Runs `tcod`, which must exit 0, and returns what it printed on both streams.
 fn run_ok(args: &[&str]) -> String {
-    let output = tcod(args);
-    assert!(
-        output.status.success(),
-        "tcod {args:?} failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
+    let output = run_ok_output(args);
     String::from_utf8_lossy(&output.stdout).into_owned() + &String::from_utf8_lossy(&output.stderr)
 }
 
@@ -47,23 +43,8 @@ fn png_size(path: &Path) -> (u32, u32) {
 fn infer_and_eval_write_animated_comparisons_of_the_whole_sequence() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path();
-    let syn = root.join("syn");
-    run_ok(&[
-        "synth",
-        "--out",
-        syn.to_str().unwrap(),
-        "--sequences",
-        "1",
-        "--frames",
-        "4",
-        "--size",
-        "64x48",
-        "--seed",
-        "3",
-    ]);
-    let sequence = syn.join("quickstart_0000");
-    let bundle = root.join("bundle");
-    run_ok(&["export", "--random-init", "--out", bundle.to_str().unwrap()]);
+    let sequence = synth_sequence(root, 4, "64x48", 3);
+    let bundle = random_bundle(root);
     let out = root.join("out");
     let printed = run_ok(&[
         "infer",

@@ -18,7 +18,7 @@
 
 use std::path::Path;
 
-use tcod_e2e::tcod;
+use tcod_e2e::{random_bundle, read_npy_f32, synth_sequence, tcod};
 
 /// Frames of the sequence: frame 0, the first fused frame and four later ones (about 6 s a
 /// frame on lavapipe at this size, 2 cores).
@@ -36,39 +36,6 @@ const PIXEL_TOLERANCE: f32 = 1e-4;
 /// near flipping). 0.5 % (61 pixels here) leaves room for a handful of flipped decisions on a
 /// GPU whose reductions round differently; the GroupNorm fault gave 27–65 %.
 const LATER_FRAME_SHARE: f64 = 0.005;
-
-fn run_ok(args: &[&str]) -> String {
-    let output = tcod(args);
-    assert!(
-        output.status.success(),
-        "tcod {args:?} failed: {}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    String::from_utf8(output.stdout).unwrap()
-}
-
-/// A float32 H×W `.npy` (C order), as `tcod infer --save npy` writes it.
-fn read_npy(path: &Path) -> Vec<f32> {
-    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert_eq!(&bytes[..6], b"\x93NUMPY", "{}", path.display());
-    let (header_len, start) = match bytes[6] {
-        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
-        _ => (
-            u32::from_le_bytes(bytes[8..12].try_into().unwrap()) as usize,
-            12,
-        ),
-    };
-    let header = String::from_utf8_lossy(&bytes[start..start + header_len]);
-    assert!(
-        header.contains("'descr': '<f4'") && header.contains("'fortran_order': False"),
-        "{}: {header}",
-        path.display()
-    );
-    bytes[start + header_len..]
-        .chunks_exact(4)
-        .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
-        .collect()
-}
 
 /// How one frame of the wgpu run compares with the flex run.
 struct FrameDifference {
@@ -125,24 +92,8 @@ fn infer(sequence: &Path, bundle: &Path, out: &Path, device: &str) -> std::proce
 fn infer_on_wgpu_matches_flex_on_the_first_fused_frame_and_stays_close() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path();
-    let syn = root.join("syn");
-    let frames = FRAMES.to_string();
-    run_ok(&[
-        "synth",
-        "--out",
-        syn.to_str().unwrap(),
-        "--sequences",
-        "1",
-        "--frames",
-        &frames,
-        "--size",
-        SIZE,
-        "--seed",
-        "3",
-    ]);
-    let sequence = syn.join("quickstart_0000");
-    let bundle = root.join("bundle");
-    run_ok(&["export", "--random-init", "--out", bundle.to_str().unwrap()]);
+    let sequence = synth_sequence(root, FRAMES, SIZE, 3);
+    let bundle = random_bundle(root);
 
     let wgpu_out = root.join("wgpu");
     let output = infer(&sequence, &bundle, &wgpu_out, "wgpu");
@@ -184,8 +135,8 @@ fn infer_on_wgpu_matches_flex_on_the_first_fused_frame_and_stays_close() {
     assert_eq!(names.len(), FRAMES);
     for (i, name) in names.iter().enumerate() {
         let file = format!("depth/{name}.npy");
-        let flex = read_npy(&flex_out.join(&file));
-        let difference = compare(&read_npy(&wgpu_out.join(&file)), &flex);
+        let flex = read_npy_f32(&flex_out.join(&file));
+        let difference = compare(&read_npy_f32(&wgpu_out.join(&file)), &flex);
         let valid = flex.iter().filter(|&&d| d > 0.0).count();
         assert!(
             valid * 2 > flex.len(),
