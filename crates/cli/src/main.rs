@@ -45,6 +45,8 @@ pub(crate) enum Command {
     /// Train Θ or Φ from a recipe (burn-train: dashboard, checkpoints, resume).
     #[command(subcommand)]
     Train(commands::train::TrainCommand),
+    /// Depth from rectified stereo pairs with the built-in semi-global matcher.
+    Stereo(commands::stereo::Args),
     /// Package trained checkpoints into an inference bundle.
     Export(commands::export::Args),
     /// Measure the speed of the hot paths.
@@ -99,6 +101,7 @@ pub(crate) fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Model(command) => commands::model::run(command),
         Command::Infer(args) => commands::infer::run(args),
         Command::Export(args) => commands::export::run(args),
+        Command::Stereo(args) => commands::stereo::run(args),
         Command::Samples(args) => commands::samples::run(args),
         Command::Train(command) => commands::train::run(command),
         Command::Bench(command) => commands::bench::run(command),

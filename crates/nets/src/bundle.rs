@@ -29,8 +29,9 @@ use crate::weights::{
 pub const BUNDLE_FORMAT: &str = "tcod-bundle/1";
 /// The manifest's file name inside a bundle directory.
 pub const MANIFEST_FILE: &str = "manifest.json";
-/// Default file names of the two networks.
+/// Default file name of Θ's weights inside a bundle.
 pub const TEMPORAL_FILE: &str = "temporal.safetensors";
+/// Default file name of Φ's weights inside a bundle.
 pub const SPATIAL_FILE: &str = "spatial.safetensors";
 
 /// Where a network's weights came from.
@@ -55,10 +56,13 @@ pub enum WeightSource {
 pub struct NetEntry {
     /// File name relative to the bundle directory.
     pub file: String,
+    /// The U-Net normalisation the weights were trained with.
     pub norm: NormKind,
     /// What Θ's output means in the stored weights (tcod writes `paper`).
     pub convention: AlphaConvention,
+    /// Where the weights came from.
     pub source: WeightSource,
+    /// Element type of the stored weights.
     pub precision: Precision,
     /// Fields this version does not know, kept as they were.
     #[serde(flatten)]
@@ -66,6 +70,7 @@ pub struct NetEntry {
 }
 
 impl NetEntry {
+    /// An entry for `file` in the paper's α convention, with no extra fields.
     pub fn new(file: &str, norm: NormKind, source: WeightSource, precision: Precision) -> Self {
         Self {
             file: file.to_string(),
@@ -81,8 +86,11 @@ impl NetEntry {
 /// `manifest.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BundleManifest {
+    /// The manifest's format tag; this version reads only [`BUNDLE_FORMAT`].
     pub format: String,
+    /// The entry of the temporal fusion network Θ.
     pub temporal: NetEntry,
+    /// The entry of the spatial fusion network Φ.
     pub spatial: NetEntry,
     /// Fields this version does not know (e.g. a `fusion` configuration), kept as they were.
     #[serde(flatten)]
@@ -93,6 +101,7 @@ pub struct BundleManifest {
 pub const MAX_MANIFEST_BYTES: u64 = 16 << 20;
 
 impl BundleManifest {
+    /// A manifest of the current [`BUNDLE_FORMAT`] for the two entries, with no extra fields.
     pub fn new(temporal: NetEntry, spatial: NetEntry) -> Self {
         Self {
             format: BUNDLE_FORMAT.to_string(),

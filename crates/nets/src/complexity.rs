@@ -17,9 +17,13 @@ use crate::unet::UNetShape;
 /// One convolution: its shape and the resolution it runs at, as a divisor of the input size.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ConvLayer {
+    /// The layer's module path in the network (e.g. `unet.levels.0.pre.conv1`).
     pub name: String,
+    /// Input channels.
     pub channels_in: usize,
+    /// Output channels.
     pub channels_out: usize,
+    /// Kernel size `k` (the kernel is `k × k`).
     pub kernel: usize,
     /// The layer runs at `H / scale × W / scale`.
     pub scale: usize,
@@ -57,14 +61,18 @@ impl ConvLayer {
 /// A normalisation layer's channel count (one scale, one shift each).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct NormLayer {
+    /// The layer's module path in the network (e.g. `pre.norm1`).
     pub name: String,
+    /// Channels normalised.
     pub channels: usize,
 }
 
 /// Every convolution and normalisation of a network.
 #[derive(Debug, Clone, Default)]
 pub struct LayerList {
+    /// Every convolution, in forward order.
     pub convs: Vec<ConvLayer>,
+    /// Every normalisation (group and batch norms), in forward order.
     pub norms: Vec<NormLayer>,
 }
 
@@ -151,10 +159,13 @@ pub fn layers(net: NetKind) -> LayerList {
 /// Parameters and MACs of one forward pass.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub struct Complexity {
+    /// Trainable parameters: convolution weights and biases, norm scales and shifts.
     pub parameters: usize,
+    /// Kernel multiply-accumulates at the padded size.
     pub macs: u64,
-    /// The size the network runs at (input padded to multiples of 16).
+    /// The height the network runs at (the input's, padded to a multiple of 16).
     pub padded_height: usize,
+    /// The width the network runs at (the input's, padded to a multiple of 16).
     pub padded_width: usize,
 }
 

@@ -51,9 +51,13 @@ pub fn hwc_to_chw(data: &[f32], width: usize, height: usize, channels: usize) ->
 /// Pixels added on each side of an image.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Padding {
+    /// Rows added above.
     pub top: usize,
+    /// Rows added below.
     pub bottom: usize,
+    /// Columns added on the left.
     pub left: usize,
+    /// Columns added on the right.
     pub right: usize,
 }
 
@@ -110,12 +114,16 @@ pub fn crop(x: Tensor<4>, padding: Padding, height: usize, width: usize) -> Tens
 /// network's output back into an H×W host image.
 #[derive(Debug, Clone, Copy)]
 pub struct PaddedFrame {
+    /// The frame's width in pixels, before padding.
     pub width: usize,
+    /// The frame's height in pixels, before padding.
     pub height: usize,
+    /// The padding to multiples of [`SIZE_MULTIPLE`].
     pub padding: Padding,
 }
 
 impl PaddedFrame {
+    /// The frame of size `width × height`; fails if either is 0.
     pub fn new(width: usize, height: usize) -> Result<Self, NetError> {
         if width == 0 || height == 0 {
             return Err(NetError::InvalidInput(format!(

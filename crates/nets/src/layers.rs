@@ -96,10 +96,15 @@ pub fn reflect_pad1(x: Tensor<4>) -> Tensor<4> {
 /// level is made of. `final_relu` false makes the last activation the identity.
 #[derive(Module, Debug)]
 pub struct ConvNormPair {
+    /// The first `rconv(i→m)`.
     pub conv1: Conv2d,
+    /// `N(m)` after `conv1`, before its ReLU.
     pub norm1: GroupNorm,
+    /// The second `rconv(m→o)`.
     pub conv2: Conv2d,
+    /// `N(o)` after `conv2`.
     pub norm2: GroupNorm,
+    /// Whether the pair ends in ReLU rather than the identity.
     #[module(skip)]
     pub final_relu: bool,
 }
@@ -122,6 +127,7 @@ impl ConvNormPair {
         }
     }
 
+    /// Input `[N, i, H, W]`; output `[N, o, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let x = relu_layer(self.norm1.forward(reflect_conv(&self.conv1, x)));
         let x = self.norm2.forward(reflect_conv(&self.conv2, x));
@@ -137,14 +143,20 @@ impl ConvNormPair {
 /// 1×1 skip. Batch norms use their running statistics unless training on an autodiff device.
 #[derive(Module, Debug)]
 pub struct ResBlock {
+    /// `BN(i)` on the block's input.
     pub bn1: BatchNorm,
+    /// `conv(i→o, 3)`.
     pub conv1: Conv2d,
+    /// `BN(o)`.
     pub bn2: BatchNorm,
+    /// `conv(o→o, k)`.
     pub conv2: Conv2d,
+    /// The skip `conv(i→o, 1)`, followed by ReLU.
     pub skip: Conv2d,
 }
 
 impl ResBlock {
+    /// A freshly initialised `R(channels_in→channels_out, kernel)` on `device`.
     pub fn new(channels_in: usize, channels_out: usize, kernel: usize, device: &Device) -> Self {
         let batch_norm = |channels| BatchNorm::new(channels, device);
         Self {
@@ -156,6 +168,7 @@ impl ResBlock {
         }
     }
 
+    /// Input `[N, i, H, W]`; output `[N, o, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let skip = relu_layer(zero_pad_conv(&self.skip, x.clone()));
         let y = leaky_relu_layer(batch_norm(&self.bn1, x));

@@ -4,6 +4,8 @@
 //! bundles and complexity figures; the training losses and the frozen VGG-16 perceptual
 //! feature stack (SPEC §3).
 
+#![warn(missing_docs)]
+
 pub mod bundle;
 pub mod complexity;
 pub mod device;

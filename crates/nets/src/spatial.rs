@@ -35,7 +35,9 @@ pub struct SpatialFusionNet {
     pub unet: UNet,
     /// The head: `rconv(72→48), ReLU, rconv(48→24), ReLU, rconv(24→1), ReLU`.
     pub head_conv1: Conv2d,
+    /// The head's `rconv(48→24)`, ReLU.
     pub head_conv2: Conv2d,
+    /// The head's `rconv(24→1)`, ReLU: `s`.
     pub head_conv3: Conv2d,
     #[module(skip)]
     norm: NormKind,

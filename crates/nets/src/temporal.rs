@@ -43,6 +43,7 @@ pub struct TemporalFusionNet {
     pub unet: UNet,
     /// `rconv(72→24)` of the output head.
     pub post_conv1: Conv2d,
+    /// `N(24)` of the output head, before its ReLU.
     pub post_norm: GroupNorm,
     /// `rconv(24→1)`: the logit of α.
     pub post_conv2: Conv2d,
@@ -130,7 +131,7 @@ impl TemporalFusionNet {
         reflect_conv(&self.post_conv2, y)
     }
 
-    /// α ∈ [0,1], `[N,1,H,W]`: the weight of `d_t` (paper Eq. 1).
+    /// α ∈ [0, 1], `[N,1,H,W]`: the weight of `d_t` (paper Eq. 1).
     pub fn forward(
         &self,
         depth: Tensor<4>,

@@ -12,7 +12,10 @@ use crate::layers::{concat_channels, max_pool, upsample2, ConvNormPair, NormKind
 /// One level of the U-Net: its `pre` and `post` pairs.
 #[derive(Module, Debug)]
 pub struct UNetLevel {
+    /// The level's `pre`: `rconv(i→c), N, ReLU, rconv(c→c), N, ReLU`.
     pub pre: ConvNormPair,
+    /// The level's `post`: `rconv(3c→c), N, ReLU, rconv(c→o), N(o)`, then `act` (level 0) or
+    /// ReLU.
     pub post: ConvNormPair,
 }
 
@@ -28,9 +31,13 @@ pub struct UNet {
 /// The shape of a U-Net block, as SPEC §2 writes it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct UNetShape {
+    /// `i`: input channels.
     pub channels_in: usize,
+    /// `c`: channels of the outermost level (doubling at each level down).
     pub base_channels: usize,
+    /// `o`: output channels.
     pub channels_out: usize,
+    /// `n`: levels, i.e. how many times the input is pooled.
     pub depth: usize,
     /// Whether the outermost `post` ends in ReLU (`act = ReLU`) or the identity.
     pub final_relu: bool,
@@ -58,6 +65,7 @@ impl UNetShape {
 }
 
 impl UNet {
+    /// A freshly initialised U-Net of `shape` with normalisation `norm` on `device`.
     pub fn new(shape: UNetShape, norm: NormKind, device: &Device) -> Self {
         assert!(shape.depth >= 1, "a U-Net block has at least one level");
         let levels = (0..shape.depth)

@@ -69,6 +69,9 @@ pub enum EstimatorArg {
     Stereo,
     /// Monocular-like errors (per-frame scale and shift in inverse depth, blur).
     Mono,
+    /// tcod's semi-global matcher on the data set's stereo pairs (FlyingThings3D's right camera,
+    /// Sintel's stereo layout), left camera only.
+    Sgm,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -190,6 +193,34 @@ fn estimated_folder(args: &Args) -> anyhow::Result<Option<EstimatedFolder>> {
     Ok(Some(EstimatedFolder::new(dir, encoding)?))
 }
 
+/// The stereo pairs `--estimator sgm` matches, and the disparity range for the data set (its
+/// nearest objects: FlyingThings3D's flying things come close to the camera).
+fn sgm_pairs(args: &Args) -> anyhow::Result<(tcod_data::datasets::pairs::StereoPairs, usize)> {
+    use tcod_data::datasets::pairs::{flyingthings3d_pairs, sintel_pairs};
+    if args.camera != CameraArg::Left {
+        bail!("--estimator sgm matches the left camera against the right one: use --camera left");
+    }
+    let scene = args
+        .scene
+        .clone()
+        .with_context(|| format!("--from {:?} needs --scene", args.from))?;
+    let pass = |default: Pass| match args.pass {
+        Some(PassArg::Clean) => Pass::Clean,
+        Some(PassArg::Final) => Pass::Final,
+        None => default,
+    };
+    Ok(match args.from {
+        Dataset::Flyingthings3d => (
+            flyingthings3d_pairs(&args.input, &scene, pass(Pass::Clean), args.dataset_focal)?,
+            256,
+        ),
+        Dataset::Sintel => (sintel_pairs(&args.input, &scene, pass(Pass::Final))?, 160),
+        other => bail!(
+            "--estimator sgm needs a stereo data set (flyingthings3d or sintel), not {other:?};              for two native sequences run `tcod stereo`"
+        ),
+    })
+}
+
 fn open_reader(args: &Args) -> anyhow::Result<Box<dyn DatasetSequence>> {
     let scene = || {
         args.scene
@@ -264,11 +295,21 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         )
     })?;
     eprint!("{}", reader.summary());
+    // The matcher's maps live in a temporary folder until the sequence is written.
+    let mut _sgm_scratch = None;
     let estimated = match (args.estimator, args.from) {
+        (Some(EstimatorArg::Sgm), _) => {
+            let (pairs, max_disparity) = sgm_pairs(&args)?;
+            let (scratch, folder) =
+                crate::commands::stereo::estimate_folder(&pairs, max_disparity)?;
+            _sgm_scratch = Some(scratch);
+            EstimatedDepth::Folder(folder)
+        }
         (Some(estimator), _) => EstimatedDepth::simulator(
             match estimator {
                 EstimatorArg::Stereo => "stereo",
                 EstimatorArg::Mono => "mono",
+                EstimatorArg::Sgm => unreachable!("--estimator sgm is matched above"),
             },
             args.seed,
         )

@@ -11,5 +11,6 @@ pub mod infer;
 pub mod model;
 pub mod output;
 pub mod samples;
+pub mod stereo;
 pub mod synth;
 pub mod train;

@@ -21,12 +21,20 @@ pub const BATCH_NORM_MOMENTUM: f64 = 0.1;
 /// otherwise.
 #[derive(Module, Debug)]
 pub struct BatchNorm {
+    /// Per-channel scale, `[C]`.
     pub gamma: Param<Tensor<1>>,
+    /// Per-channel shift, `[C]`.
     pub beta: Param<Tensor<1>>,
+    /// Whether batch statistics are used on an autodiff device; when off, the running ones
+    /// always are.
     pub training: Param<Flag>,
+    /// Running per-channel mean, `[C]`, used at inference.
     pub running_mean: RunningState<Tensor<1>>,
+    /// Running per-channel unbiased variance, `[C]`, used at inference.
     pub running_var: RunningState<Tensor<1>>,
+    /// Weight of a batch's statistics in the running ones ([`BATCH_NORM_MOMENTUM`]).
     pub momentum: f64,
+    /// ε added to the variance ([`NORM_EPSILON`]).
     pub epsilon: f64,
 }
 
@@ -44,6 +52,8 @@ impl BatchNorm {
         }
     }
 
+    /// Normalises `[N, C, H, W]`: with batch statistics while training on an autodiff device,
+    /// with the running statistics otherwise.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         if x.device().is_autodiff() && self.training.is_enabled() {
             self.forward_train(x)

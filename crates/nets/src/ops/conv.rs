@@ -6,8 +6,8 @@
 //!
 //! | where | path | why |
 //! |---|---|---|
-//! | burn-flex, no autodiff | [`cpu_conv`](super::cpu_conv)'s kernel, padding folded into its staging | burn-flex's im2col + gemm leaves most FMA units idle at 24–96 channels |
-//! | burn-flex, autodiff, few input taps | [`matmul_conv`](super::matmul_conv) | burn-flex's weight gradient for 2–8 input channels is 5–50× the forward |
+//! | burn-flex, no autodiff | [`cpu_conv`]'s kernel, padding folded into its staging | burn-flex's im2col + gemm leaves most FMA units idle at 24–96 channels |
+//! | burn-flex, autodiff, few input taps | `matmul_conv` | burn-flex's weight gradient for 2–8 input channels is 5–50× the forward |
 //! | burn-flex, autodiff, otherwise | burn's `Conv2d::forward` | |
 //! | any other backend | burn's convolution without bias, the bias expanded explicitly | burn-wgpu's one-axis sum over N·H·W is wrong past 2¹⁸ values (the bias gradient) |
 //!

@@ -63,8 +63,11 @@ impl NormKind {
 /// (instance).
 #[derive(Module, Debug)]
 pub struct GroupNorm {
+    /// Per-channel scale, `[C]`.
     pub gamma: Param<Tensor<1>>,
+    /// Per-channel shift, `[C]`.
     pub beta: Param<Tensor<1>>,
+    /// Layer or instance norm: which statistics are taken.
     #[module(skip)]
     pub kind: NormKind,
 }

@@ -22,16 +22,25 @@ use crate::weights::HostTensor;
 /// One network timed on one device.
 #[derive(serde::Serialize)]
 pub struct NetTiming {
+    /// The network's name (`temporal` or `spatial`).
     pub net: &'static str,
+    /// The device's name as given on the command line.
     pub device: String,
+    /// Input height in pixels.
     pub height: usize,
+    /// Input width in pixels.
     pub width: usize,
+    /// Median wall time per pass, in ms.
     pub median_ms: f64,
+    /// Fastest pass, in ms.
     pub min_ms: f64,
     /// Median CPU time per pass of all threads (Linux); `null` elsewhere.
     pub cpu_ms: Option<f64>,
+    /// Kernel multiply-accumulates of one pass at the padded size, in 10⁹.
     pub gmacs: f64,
+    /// The effective MAC rate: [`gmacs`](Self::gmacs) per second of the median pass.
     pub gmac_per_s: f64,
+    /// The per-layer split of one more pass, when profiled.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub profile: Option<NetProfile>,
 }
@@ -41,6 +50,7 @@ pub struct NetTiming {
 pub struct NetProfile {
     /// Wall time of the profiled pass.
     pub total_ms: f64,
+    /// Time per layer label, largest first.
     pub layers: Vec<ProfiledLayer>,
     /// Every normalisation layer run alone on an input of its shape, summed.
     pub norms_alone_ms: f64,
@@ -48,10 +58,14 @@ pub struct NetProfile {
     pub rest_ms: f64,
 }
 
+/// One layer label's calls and time in a profiled pass.
 #[derive(serde::Serialize)]
 pub struct ProfiledLayer {
+    /// The layer's label (e.g. `conv 3x3 52→24 @512x512`).
     pub label: String,
+    /// How many times the pass ran it.
     pub calls: usize,
+    /// Wall time of all its calls, in ms.
     pub ms: f64,
 }
 

@@ -31,8 +31,11 @@ pub fn record<T>(label: impl FnOnce() -> String, op: impl FnOnce() -> T) -> T {
 /// One label's calls and total time.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LayerTime {
+    /// The layer's label (e.g. `conv 3x3 52→24 @512x512`).
     pub label: String,
+    /// How many times the pass ran it.
     pub calls: usize,
+    /// Wall time of all its calls.
     pub total: Duration,
 }
 

@@ -1,7 +1,7 @@
 //! Where a network's time goes, for `tcod bench nets --profile` and `tcod bench train
 //! --profile`: [`forward`] times each layer of an inference pass as it runs; [`step`] replays
-//! each layer of a training step alone to time its forward and backward; [`bench`] times whole
-//! forward passes.
+//! each layer of a training step alone to time its forward and backward;
+//! [`bench`](mod@bench) times whole forward passes.
 //!
 //! The layer seams of [`crate::layers`] and [`crate::ops`] report to both through the helpers
 //! below; outside a recording they cost one atomic load (forward) or one thread-local read

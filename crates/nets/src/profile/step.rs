@@ -23,10 +23,13 @@ pub type LayerOp = Arc<dyn Fn(Vec<Tensor<4>>) -> Tensor<4> + Send + Sync>;
 /// how many times the pass called it with those shapes.
 #[derive(Clone)]
 pub struct LayerReplay {
+    /// The layer's label (e.g. `conv 3x3 52→24 @512x512`).
     pub label: String,
     /// The operator family (`conv`, `norm`, `pad`, …), for the per-family totals.
     pub family: &'static str,
+    /// Shapes `[N, C, H, W]` of its inputs.
     pub input_dims: Vec<[usize; 4]>,
+    /// How many times the pass called it with these shapes.
     pub calls: usize,
     op: LayerOp,
 }
@@ -97,11 +100,15 @@ pub fn record<T>(pass: impl FnOnce() -> T) -> (T, Vec<LayerReplay>) {
 /// One layer's time in a step: per call (best of the repeats) and for all its calls.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct LayerStepTime {
+    /// The layer's label (e.g. `conv 3x3 52→24 @512x512`).
     pub label: String,
+    /// The operator family (`conv`, `norm`, `pad`, …).
     pub family: &'static str,
+    /// How many times the step calls it.
     pub calls: usize,
-    /// Forward and backward of one call, in ms.
+    /// Forward of one call, in ms.
     pub forward_ms: f64,
+    /// Backward of one call, in ms.
     pub backward_ms: f64,
 }
 
@@ -116,7 +123,9 @@ impl LayerStepTime {
 #[derive(Debug, thiserror::Error)]
 #[error("replaying `{label}`: {message}")]
 pub struct ReplayError {
+    /// The label of the layer whose replay failed.
     pub label: String,
+    /// What went wrong.
     pub message: String,
 }
 

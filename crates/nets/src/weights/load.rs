@@ -38,7 +38,9 @@ pub fn identify_net(names: &BTreeSet<String>) -> Option<NetKind> {
 /// How to interpret a checkpoint's weights.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CheckpointInfo {
+    /// The U-Net normalisation the weights were trained with.
     pub norm: NormKind,
+    /// What Θ's output means in the stored weights.
     pub convention: AlphaConvention,
 }
 

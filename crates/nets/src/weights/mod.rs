@@ -51,7 +51,9 @@ const DATA_PARALLEL_PREFIX: &str = "module.";
 /// A float tensor on the host.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HostTensor {
+    /// Dimensions, outermost first.
     pub shape: Vec<usize>,
+    /// Values in row-major order.
     pub data: Vec<f32>,
 }
 
@@ -100,6 +102,7 @@ pub enum AlphaConvention {
 }
 
 impl AlphaConvention {
+    /// The name used in manifests and safetensors metadata.
     pub fn name(self) -> &'static str {
         match self {
             AlphaConvention::Paper => "paper",
@@ -112,8 +115,10 @@ impl AlphaConvention {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Precision {
+    /// 32-bit floats, as the networks compute.
     #[default]
     F32,
+    /// 16-bit IEEE half floats: half the size, values up to ±65504.
     F16,
 }
 
@@ -121,8 +126,11 @@ pub enum Precision {
 /// or a buffer.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct KeyMapping {
+    /// The key in the release's state dict (without DataParallel's `module.` prefix).
     pub release: String,
+    /// The burn module path; empty for an ignored entry.
     pub module: String,
+    /// Whether it is a parameter, a buffer or ignored.
     pub role: KeyRole,
 }
 

@@ -16,6 +16,7 @@ use crate::temporal::TemporalFusionNet;
 /// What weight I/O needs to know about a network; Θ and Φ get [`load`](Self::load),
 /// [`save_safetensors`](Self::save_safetensors) and [`save_record`](Self::save_record) from it.
 pub trait FusionNetWeights: Module + Sized {
+    /// Which of the two networks this is.
     const KIND: NetKind;
     /// A network with this norm (weights to be overwritten).
     fn build(norm: NormKind, device: &Device) -> Self;

@@ -17,10 +17,14 @@ use crate::error::NetError;
 /// paths for burn records), with its metadata.
 #[derive(Debug, Clone)]
 pub struct Checkpoint {
+    /// The format the file was read as.
     pub format: WeightFormat,
+    /// Float tensors by key.
     pub tensors: BTreeMap<String, HostTensor>,
     /// Non-float entries (e.g. `num_batches_tracked`): name → shape.
     pub other_tensors: BTreeMap<String, Vec<usize>>,
+    /// String metadata (safetensors header or burn record; none in a `.pt`), e.g.
+    /// [`META_NORM`](super::META_NORM).
     pub metadata: BTreeMap<String, String>,
 }
 

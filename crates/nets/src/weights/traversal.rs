@@ -79,7 +79,9 @@ pub(super) fn host_tensors<M: Module>(net: &M) -> Result<BTreeMap<String, HostTe
 
 /// Replaces every float tensor whose module path is in `tensors` (shapes already checked).
 pub(super) struct HostLoader {
+    /// Module names from the root to the module being visited.
     pub(super) path: Vec<String>,
+    /// The tensors still to be placed, by module path.
     pub(super) tensors: BTreeMap<String, HostTensor>,
 }
 

@@ -19,6 +19,7 @@ use crate::kind::NetKind;
 /// How to write a safetensors file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SafetensorsOptions {
+    /// Element type of the stored tensors.
     pub precision: Precision,
     /// For Θ: the convention the stored weights follow. `Release` makes the file a drop-in
     /// state dict for the released PyTorch code.

@@ -6,6 +6,7 @@ mod nets;
 mod pipeline;
 mod samples;
 mod splat;
+mod stereo;
 mod train;
 
 #[derive(clap::Subcommand)]
@@ -21,6 +22,9 @@ pub enum BenchCommand {
     /// Time per optimiser step (forward, loss, backward, Adam) of Θ or Φ on a random batch,
     /// GMAC/s and peak memory.
     Train(train::Args),
+    /// Time per pair of the semi-global stereo matcher (generated 640x480 pair, 128
+    /// disparities, or --left/--right) and its accuracy on the generated pair.
+    Stereo(stereo::Args),
 }
 
 pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
@@ -30,5 +34,6 @@ pub fn run(command: BenchCommand) -> anyhow::Result<ExitCode> {
         BenchCommand::Pipeline(args) => pipeline::run(args),
         BenchCommand::Samples(args) => samples::run(args),
         BenchCommand::Train(args) => train::run(args),
+        BenchCommand::Stereo(args) => stereo::run(args),
     }
 }

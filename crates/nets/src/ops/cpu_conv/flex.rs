@@ -1,4 +1,4 @@
-//! The seam between burn on burn-flex and this module's kernels ([`conv2d`](super::conv2d),
+//! The seam between burn on burn-flex and this module's kernels ([`conv2d`],
 //! the max-pool and bilinear resizing): the inputs and weights are read in place from the flex
 //! tensors' storage, and each output vector becomes a flex tensor without a copy.
 //!

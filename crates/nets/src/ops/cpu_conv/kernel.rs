@@ -69,6 +69,7 @@ macro_rules! by_kernel {
 /// The tile shape of one convolution: `block` output channels × `tile_len` flat positions.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) struct Kernel {
+    /// The instruction set the micro-kernel runs on.
     pub isa: Isa,
     /// Output channels per tile (the packed weights' block).
     pub block: usize,
@@ -136,7 +137,9 @@ pub(crate) struct Tile {
     pub channel_stride: usize,
     /// Distance between staged rows (the padded width).
     pub row_stride: usize,
+    /// Input channels accumulated over.
     pub channels_in: usize,
+    /// Kernel size `k`.
     pub kernel: usize,
     /// This block's packed weights, `[in][k][k][channel block]`.
     pub weights: *const f32,

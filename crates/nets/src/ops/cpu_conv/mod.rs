@@ -55,30 +55,46 @@ impl Padding {
 /// stride 1, no dilation, one group.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ConvShape {
+    /// Images in the batch.
     pub batch: usize,
+    /// Input channels.
     pub channels_in: usize,
+    /// Input height in pixels, before padding.
     pub height: usize,
+    /// Input width in pixels, before padding.
     pub width: usize,
+    /// Output channels.
     pub channels_out: usize,
+    /// Kernel size `k` (the kernel is `k × k`).
     pub kernel: usize,
+    /// How the input is extended beyond its borders.
     pub padding: Padding,
 }
 
 /// Why a convolution cannot run here (the caller then uses burn's).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ConvError {
+    /// A dimension of the shape is 0.
     #[error("an empty dimension in {0:?}")]
     Empty(ConvShape),
+    /// The kernel does not fit inside the padded input.
     #[error("kernel {kernel} is larger than the padded input {width}x{height}")]
     KernelTooLarge {
+        /// Kernel size `k`.
         kernel: usize,
+        /// Height of the padded input.
         height: usize,
+        /// Width of the padded input.
         width: usize,
     },
+    /// A buffer's length does not match the shape.
     #[error("{what} holds {got} values, the shape needs {expected}")]
     Length {
+        /// Which buffer: the input, the weights or the bias.
         what: &'static str,
+        /// Values it holds.
         got: usize,
+        /// Values the shape needs.
         expected: usize,
     },
 }

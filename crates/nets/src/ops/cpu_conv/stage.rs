@@ -9,7 +9,9 @@ use super::{ConvShape, Padding};
 /// Output rows `first_row .. first_row + rows` of one image.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Band {
+    /// The band's first output row.
     pub first_row: usize,
+    /// Output rows in the band.
     pub rows: usize,
 }
 
