@@ -37,4 +37,14 @@ pub enum StereoError {
     },
     #[error("depth needs a positive focal length and baseline, got focal {focal} px and baseline {baseline} m")]
     Rig { focal: f64, baseline: f64 },
+    #[error(
+        "the cameras are not a rectified pair: the right camera centre is at ({:.4}, {:.4}, {:.4}) m \
+         in the left camera's frame (a rectified rig has it on +x) and turned {rotation_degrees:.3}° \
+         from the left one",
+        offset[0], offset[1], offset[2]
+    )]
+    NotRectified {
+        offset: [f64; 3],
+        rotation_degrees: f64,
+    },
 }

@@ -23,6 +23,7 @@ pub mod error;
 mod isa;
 mod pipeline;
 pub mod refine;
+pub mod rig;
 pub mod score;
 mod select;
 pub mod synthetic;
@@ -32,6 +33,7 @@ pub use config::{Census, Config, Paths, MAX_DISPARITY_RANGE};
 pub use depth::{depth_to_disparity, disparity_range_for, disparity_to_depth};
 pub use error::StereoError;
 pub use isa::Isa;
+pub use rig::baseline_from_poses;
 pub use score::{score, Scores};
 
 use tcod_geometry::Image;
