@@ -15,35 +15,56 @@ use tcod_nets::{
 /// The manifest key of the fusion settings.
 pub const MANIFEST_FUSION_KEY: &str = "fusion";
 /// The optional settings file beside the manifest.
+/// The optional settings file of a bundle, beside its manifest.
 pub const FUSION_FILE: &str = "fusion.toml";
 
 /// Why a bundle could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum BundleError {
+    /// A network or the manifest could not be loaded.
     #[error(transparent)]
     Net(#[from] NetError),
+    /// The fusion settings are unusable.
     #[error(transparent)]
     Config(#[from] ConfigError),
+    /// The manifest's `fusion` table does not parse as [`FusionConfig`].
     #[error("{}: the `fusion` settings of the manifest are not a valid FusionConfig: {message}", path.display())]
-    ManifestConfig { path: PathBuf, message: String },
+    ManifestConfig {
+        /// The manifest.
+        path: PathBuf,
+        /// What the parser said.
+        message: String,
+    },
+    /// Settings in both places: which to use would be a guess.
     #[error("{} holds fusion settings in manifest.json and in fusion.toml; keep one", dir.display())]
-    TwoConfigs { dir: PathBuf },
+    TwoConfigs {
+        /// The bundle.
+        dir: PathBuf,
+    },
 }
 
 /// Where a bundle's fusion settings came from.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum ConfigSource {
+    /// The `fusion` table of `manifest.json`.
     Manifest,
+    /// A `fusion.toml` (or the file given instead).
     File(PathBuf),
+    /// Neither: the release's defaults.
     Defaults,
 }
 
 /// A loaded bundle, ready for an [`crate::OnlineFuser`].
 pub struct LoadedBundle {
+    /// Θ, on the device it was loaded to.
     pub temporal: TemporalFusionNet,
+    /// Φ, on the same device.
     pub spatial: SpatialFusionNet,
+    /// The bundle's `manifest.json` as read.
     pub manifest: BundleManifest,
+    /// The fusion settings to use.
     pub config: FusionConfig,
+    /// Where [`LoadedBundle::config`] came from.
     pub config_source: ConfigSource,
 }
 

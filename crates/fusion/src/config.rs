@@ -134,22 +134,32 @@ pub const MAX_CONFIG_BYTES: u64 = 16 << 20;
 /// A configuration that cannot run, or a file that does not hold one.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
+    /// A setting out of its range.
     #[error("fusion setting `{field}` = {value}: {problem}")]
     Invalid {
+        /// The setting's name.
         field: &'static str,
+        /// Its value as given.
         value: String,
+        /// What is wrong with it.
         problem: &'static str,
     },
     // The causes are part of these messages, so they are not also returned from `source()`
     // (an error chain printer would show them twice).
+    /// The settings file could not be read.
     #[error("cannot read fusion config {}: {error}", path.display())]
     Read {
+        /// The file.
         path: PathBuf,
+        /// Why.
         error: std::io::Error,
     },
+    /// The settings file is not TOML of the fusion settings.
     #[error("fusion config {} is not valid TOML for the fusion settings: {error}", path.display())]
     Parse {
+        /// The file.
         path: PathBuf,
+        /// What the parser said.
         error: Box<toml::de::Error>,
     },
 }

@@ -5,6 +5,7 @@ use crate::config::ConfigError;
 /// Why a fusion step could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum FusionError {
+    /// The settings are unusable.
     #[error(transparent)]
     Config(#[from] ConfigError),
     /// An input of the step does not fit the others (sizes, channels, invalid camera).
@@ -13,7 +14,9 @@ pub enum FusionError {
     /// One of the networks failed (or returned a map of the wrong size).
     #[error("{network} network failed: {source}")]
     Network {
+        /// `temporal` or `spatial`.
         network: &'static str,
+        /// The network's own error.
         #[source]
         source: Box<dyn std::error::Error + Send + Sync>,
     },

@@ -14,10 +14,15 @@ use crate::networks::{SpatialFusion, TemporalFusion};
 /// and the intrinsics.
 #[derive(Clone, Debug)]
 pub struct InputFrame {
+    /// The frame's name (a sequence's file stem).
     pub name: String,
+    /// RGB, H×W×3 in [0, 1].
     pub rgb: Image<f32>,
+    /// The estimate `d_t`, metres; 0 or non-finite = invalid.
     pub depth: DepthMap,
+    /// World-to-camera, OpenCV axes.
     pub pose: Pose,
+    /// The camera.
     pub intrinsics: Intrinsics,
 }
 
@@ -60,8 +65,11 @@ impl FusionRun {
 #[derive(Debug, thiserror::Error)]
 #[error("frame {name}: {source}")]
 pub struct FrameError {
+    /// The frame's place in the stream.
     pub index: usize,
+    /// Its name.
     pub name: String,
+    /// Why the fuser refused it.
     #[source]
     pub source: FusionError,
 }

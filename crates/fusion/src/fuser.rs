@@ -120,6 +120,7 @@ impl<T: TemporalFusion, S: SpatialFusion> OnlineFuser<T, S> {
         &self.spatial
     }
 
+    /// The settings the fuser runs with.
     pub fn config(&self) -> &FusionConfig {
         &self.config
     }

@@ -6,6 +6,8 @@
 //! for the burn networks of `tcod_nets` and by the test doubles of [`doubles`]. Pictures of
 //! the fusion (frame panels, animations, EPI) are drawn by `tcod-pictures`.
 
+#![warn(missing_docs)]
+
 pub mod alignment;
 pub mod blending;
 pub mod bundle;

@@ -5,6 +5,7 @@
 
 use tcod_geometry::splat::SplatPoints;
 
+/// The scene so far: one position, colour and confidence ρ per point (docs/method.md §1).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct GlobalPointCloud {
     positions: Vec<[f32; 3]>,
@@ -13,14 +14,17 @@ pub struct GlobalPointCloud {
 }
 
 impl GlobalPointCloud {
+    /// An empty cloud.
     pub fn new() -> Self {
         Self::default()
     }
 
+    /// Number of points.
     pub fn len(&self) -> usize {
         self.positions.len()
     }
 
+    /// Whether the cloud has no point.
     pub fn is_empty(&self) -> bool {
         self.positions.is_empty()
     }
@@ -58,18 +62,21 @@ impl GlobalPointCloud {
         }
     }
 
+    /// Room for `additional` more points.
     pub fn reserve(&mut self, additional: usize) {
         self.positions.reserve(additional);
         self.colours.reserve(additional);
         self.confidences.reserve(additional);
     }
 
+    /// Adds a point: world position (metres), RGB in [0, 1], confidence ρ.
     pub fn push(&mut self, position: [f32; 3], colour: [f32; 3], confidence: f32) {
         self.positions.push(position);
         self.colours.push(colour);
         self.confidences.push(confidence);
     }
 
+    /// Removes every point.
     pub fn clear(&mut self) {
         self.positions.clear();
         self.colours.clear();

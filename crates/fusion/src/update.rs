@@ -31,10 +31,15 @@ pub struct UpdateInputs<'a> {
     pub depth: &'a DepthMap,
     /// `c_t`, RGB in [0, 1].
     pub rgb: &'a Image<f32>,
+    /// Θ's weight of the input per pixel.
     pub alpha: &'a Image<f32>,
+    /// Φ's confidence of the blend `d_f` (Eq. 3).
     pub beta: &'a Image<f32>,
+    /// Φ's confidence of the input `d_t` (Eq. 2).
     pub gamma: &'a Image<f32>,
+    /// The frame's camera.
     pub intrinsics: &'a Intrinsics,
+    /// The frame's world-to-camera pose.
     pub pose: &'a Pose,
 }
 
