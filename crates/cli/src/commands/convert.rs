@@ -1,5 +1,6 @@
-//! `tcod convert`: a data set as users have it (FlyingThings3D, MPI Sintel, ScanNet, COLMAP)
-//! → a native sequence, then the reprojection check of `tcod check` on the result.
+//! `tcod convert`: a data set as users have it (FlyingThings3D, MPI Sintel, ScanNet, COLMAP,
+//! TUM RGB-D) → a native sequence, then the reprojection check of `tcod check` on the result;
+//! `--align sparse` scales a monocular estimate to the data set's sparse points on the way.
 
 use anyhow::{bail, Context};
 
@@ -9,16 +10,22 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use tcod_data::check::{check_sequence_with_progress, CheckOptions, PoseHypothesis};
-use tcod_data::datasets::colmap::{Colmap, ColmapOptions};
+use tcod_data::datasets::colmap::{Colmap, ColmapOptions, DenseMaps};
 use tcod_data::datasets::estimated::{DepthEncoding, EstimatedDepth, EstimatedFolder};
 use tcod_data::datasets::flyingthings3d::{
     FlyingThings3D, FlyingThingsOptions, PoseConvention, FOCAL_35MM,
 };
 use tcod_data::datasets::scannet::{ScanNet, ScanNetOptions};
 use tcod_data::datasets::sintel::{Camera, Pass, Sintel};
+use tcod_data::datasets::sparse_alignment::{
+    BelowMinimum, FrameStatus, SparseAlignOptions, SparsePoints, SparselyAligned, REPORT_FILE,
+};
+use tcod_data::datasets::tum::{Tum, TumOptions, DEFAULT_TOLERANCE, TUM_DEPTH_FACTOR};
 use tcod_data::datasets::write::write_native;
 use tcod_data::datasets::DatasetSequence;
 use tcod_data::{DepthFormat, Sequence};
+use tcod_geometry::robust_fit::RobustFitOptions;
+use tcod_geometry::Intrinsics;
 
 /// Exit status when the conversion is written but the check warns (as `tcod check`'s).
 const EXIT_CHECK_WARNINGS: u8 = 3;
@@ -31,8 +38,32 @@ pub enum Dataset {
     Sintel,
     /// A ScanNet export (color/, depth/, pose/, intrinsic/): --input is the scene folder.
     Scannet,
-    /// A COLMAP sparse model with images/ and depth/: --input is the scene folder (lens distortion is rejected: run colmap image_undistorter first).
+    /// A COLMAP sparse model with images/ and depth/, or a dense workspace (WS/dense, with stereo/depth_maps/): --input is the scene folder (lens distortion is rejected: run colmap image_undistorter first).
     Colmap,
+    /// TUM RGB-D (rgb.txt, depth.txt, groundtruth.txt), or rgb/ and depth/ named by timestamp with a --poses trajectory: --input is the folder; needs --intrinsics.
+    Tum,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum DenseMapsArg {
+    /// Filtered by geometric consistency (COLMAP's input to fusion).
+    Geometric,
+    /// The raw photometric estimate.
+    Photometric,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum AlignArg {
+    /// A robust scale and shift of each frame's inverse depth to the sparse points it observes.
+    Sparse,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum BelowMinimumArg {
+    /// Keep the frame with its estimate unscaled.
+    Keep,
+    /// Leave the frame out.
+    Drop,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -96,7 +127,15 @@ const LAYOUTS: &str = "Layouts read:\n\
                   SCENE/intrinsic/intrinsic_depth.txt. Frames with non-finite poses are skipped (named).\n\
                   Colour is resized to the depth resolution (or --size), intrinsics scaled. The sensor depth\n\
                   is the ground truth and, unless --estimated/--estimator, the estimated depth.\n\
-  colmap          SCENE/sparse/0|sparse|. with cameras.txt+images.txt or cameras.bin+images.bin,\n\
+  tum             DIR/rgb.txt, DIR/depth.txt (16-bit PNG, value / --depth-factor metres), DIR/groundtruth.txt
+                  or --poses FILE: `timestamp tx ty tz qx qy qz qw`, camera-to-world, OpenCV axes (what
+                  SLAM systems write). Without the lists, DIR/rgb/ and DIR/depth/ named TIMESTAMP.png.
+                  Nearest timestamps within --tolerance seconds; frames without depth or pose are named
+                  and left out. --intrinsics FX,FY,CX,CY (pixel centres at integers, as TUM states them).
+                  The sensor depth is the ground truth and, unless --estimated, the estimate.
+  colmap          A dense workspace WS/dense (images/, sparse/, stereo/depth_maps/IMAGE.geometric.bin, as
+                  image_undistorter + patch_match_stereo write it; --depth-maps photometric for the other maps), or
+                  SCENE/sparse/0|sparse|. with cameras.txt+images.txt or cameras.bin+images.bin,\n\
                   SCENE/images/, SCENE/depth/STEM.EXT (the estimated depth, or --estimated DIR), SCENE/gt/ optional.\n\
                   PINHOLE, SIMPLE_PINHOLE and OPENCV cameras; lens distortion is REJECTED, not undistorted:\n\
                   run `colmap image_undistorter` first. The model's arbitrary scale is aligned to the depth\n\
@@ -104,6 +143,11 @@ const LAYOUTS: &str = "Layouts read:\n\
 Estimated depth d_t: --estimated DIR holds DIR/<frame name>.{exr,npy,pfm,dpt,png} of any estimator\n\
 (depth in metres; --inverse for inverse depth; --disparity --baseline B --focal F for disparity),\n\
 or --estimator stereo|mono simulates an estimate from the ground truth.\n\n\
+--align sparse: each frame's estimate gets the robust least-squares scale and shift in inverse depth that\n\
+fits the sparse points it observes (the COLMAP model's points3D tracks, or --points FILE in world\n\
+coordinates: points3D.{txt,bin}, .ply or `X Y Z` lines, projected into every frame); no ground truth\n\
+is read. Frames with fewer than --min-points are named and kept unscaled or dropped (--below-min);\n\
+--smooth N takes a moving median over ±N frames. The fits and residuals go to SEQ/sparse_alignment.json.\n\n\
 Exit status: 0 when written and the check has no warnings, 3 when written with warnings, 1 on an error.";
 
 /// Arguments of `tcod convert`.
@@ -164,6 +208,39 @@ pub struct Args {
     /// COLMAP: keep the model's own scale instead of aligning it to the depth maps.
     #[arg(long)]
     pub no_scale_alignment: bool,
+    /// COLMAP dense workspace: which depth maps of stereo/depth_maps/ (--estimated replaces them).
+    #[arg(long, value_enum, default_value_t = DenseMapsArg::Geometric)]
+    pub depth_maps: DenseMapsArg,
+    /// TUM: the camera, FX,FY,CX,CY in pixels.
+    #[arg(long, value_parser = parse_intrinsics)]
+    pub intrinsics: Option<Intrinsics>,
+    /// TUM: the trajectory (timestamp tx ty tz qx qy qz qw, camera-to-world); default DIR/groundtruth.txt.
+    #[arg(long)]
+    pub poses: Option<PathBuf>,
+    /// TUM: depth PNG units per metre.
+    #[arg(long, default_value_t = TUM_DEPTH_FACTOR)]
+    pub depth_factor: f64,
+    /// TUM: the largest timestamp difference of an association, seconds.
+    #[arg(long, default_value_t = DEFAULT_TOLERANCE)]
+    pub tolerance: f64,
+    /// Scale and shift the estimate to sparse points (see --help).
+    #[arg(long, value_enum)]
+    pub align: Option<AlignArg>,
+    /// --align sparse: a point file in world coordinates instead of the COLMAP model's tracks.
+    #[arg(long, requires = "align")]
+    pub points: Option<PathBuf>,
+    /// --align sparse: the fewest points (and inliers) a frame's fit rests on.
+    #[arg(long, default_value_t = 10, requires = "align")]
+    pub min_points: usize,
+    /// --align sparse: what becomes of a frame with fewer points.
+    #[arg(long, value_enum, default_value_t = BelowMinimumArg::Keep, requires = "align")]
+    pub below_min: BelowMinimumArg,
+    /// --align sparse: half-width in frames of a moving median of the fits (0 = per frame).
+    #[arg(long, default_value_t = 0, requires = "align")]
+    pub smooth: usize,
+    /// --align sparse: points beyond this many robust standard deviations are outliers.
+    #[arg(long, default_value_t = 3.0, requires = "align")]
+    pub outlier_threshold: f64,
     /// Encoding of the written depth/ and gt/.
     #[arg(long, value_enum, default_value_t = DepthFormatArg::Npy)]
     pub depth_format: DepthFormatArg,
@@ -174,6 +251,18 @@ pub struct Args {
     /// Replace an existing --out folder.
     #[arg(long)]
     pub force: bool,
+}
+
+fn parse_intrinsics(text: &str) -> Result<Intrinsics, String> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("{text:?} is not FX,FY,CX,CY"))?;
+    match values[..] {
+        [fx, fy, cx, cy] => Intrinsics::new(fx, fy, cx, cy).map_err(|e| e.to_string()),
+        _ => Err(format!("{text:?} is not FX,FY,CX,CY (four numbers)")),
+    }
 }
 
 fn estimated_folder(args: &Args) -> anyhow::Result<Option<EstimatedFolder>> {
@@ -268,11 +357,69 @@ fn open_reader(args: &Args) -> anyhow::Result<Box<dyn DatasetSequence>> {
             ColmapOptions {
                 images: args.images.clone(),
                 depth: estimated_folder(args)?,
+                dense_maps: match args.depth_maps {
+                    DenseMapsArg::Geometric => DenseMaps::Geometric,
+                    DenseMapsArg::Photometric => DenseMaps::Photometric,
+                },
                 gt: None,
-                align_scale: !args.no_scale_alignment,
+                // The scale alignment reads ground truth where the scene has it; the sparse
+                // points fix the scale instead.
+                align_scale: !args.no_scale_alignment && args.align.is_none(),
+            },
+        )?),
+        Dataset::Tum => Box::new(Tum::open(
+            &args.input,
+            TumOptions {
+                intrinsics: args
+                    .intrinsics
+                    .context("--from tum needs --intrinsics FX,FY,CX,CY")?,
+                poses: args.poses.clone(),
+                depth_factor: args.depth_factor,
+                tolerance: args.tolerance,
             },
         )?),
     })
+}
+
+/// The sparse fit of every frame, and the notes and warnings it adds, on stderr.
+fn print_fits(aligned: &SparselyAligned) {
+    eprintln!("  sparse alignment (1/d' = scale/d + shift):");
+    eprintln!("    frame                points  inliers     scale     shift  residual");
+    for fit in &aligned.report().frames {
+        let number = |v: Option<f64>, f: &dyn Fn(f64) -> String| v.map_or("-".to_string(), f);
+        eprintln!(
+            "    {:<20} {:>6} {:>8} {:>9} {:>9} {:>9}{}",
+            fit.name,
+            fit.points,
+            fit.inliers,
+            number(fit.applied.map(|a| a.scale), &|v| format!("{v:.4}")),
+            number(fit.applied.map(|a| a.shift), &|v| format!("{v:.4}")),
+            number(fit.median_relative_residual, &|v| format!(
+                "{:.2}%",
+                100.0 * v
+            )),
+            match fit.status {
+                FrameStatus::Aligned => "",
+                FrameStatus::Unscaled => "  (too few points: unscaled)",
+                FrameStatus::Dropped => "  (too few points: dropped)",
+            }
+        );
+    }
+    let summary = aligned.summary();
+    for note in summary
+        .notes
+        .iter()
+        .filter(|n| n.starts_with("sparse alignment"))
+    {
+        eprintln!("  note: {note}");
+    }
+    for warning in summary
+        .warnings
+        .iter()
+        .filter(|w| w.starts_with("sparse alignment"))
+    {
+        eprintln!("  warning: {warning}");
+    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -285,6 +432,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     if let Some(dir) = &args.images {
         inputs.push(("--images", dir.as_path()));
+    }
+    if args.from == Dataset::Tum && args.intrinsics.is_none() {
+        bail!("--from tum needs --intrinsics FX,FY,CX,CY");
+    }
+    if args.from != Dataset::Tum && (args.intrinsics.is_some() || args.poses.is_some()) {
+        bail!("--intrinsics and --poses apply to --from tum only");
     }
     refuse_aliasing(&args.out, "--out", &inputs)?;
     let reader = open_reader(&args).with_context(|| {
@@ -315,7 +468,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         )
         .map_err(anyhow::Error::msg)?,
         // COLMAP reads --estimated itself (its depth maps), ScanNet has its sensor.
-        (None, Dataset::Colmap | Dataset::Scannet) if args.estimated.is_none() => {
+        (None, Dataset::Colmap | Dataset::Scannet | Dataset::Tum) if args.estimated.is_none() => {
             EstimatedDepth::Own
         }
         (None, Dataset::Colmap) => EstimatedDepth::Own,
@@ -328,6 +481,44 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         },
     };
     eprintln!("  estimated depth: {}", estimated.describe());
+    let (reader, estimated, alignment) = match args.align {
+        None => (reader, estimated, None),
+        Some(AlignArg::Sparse) => {
+            if args.estimator.is_some() {
+                bail!("--align sparse scales an estimate without ground truth; --estimator simulates one from the ground truth: give --estimated DIR");
+            }
+            let points = match &args.points {
+                Some(path) => SparsePoints::read_world(path)?,
+                None => SparsePoints::Observed(reader.observed_points().with_context(|| {
+                    format!(
+                        "{:?} data has no sparse points of its own: give --points FILE (world coordinates)",
+                        args.from
+                    )
+                })?),
+            };
+            let options = SparseAlignOptions {
+                fit: RobustFitOptions {
+                    threshold: args.outlier_threshold,
+                    min_samples: args.min_points.max(2),
+                    ..RobustFitOptions::default()
+                },
+                below_minimum: match args.below_min {
+                    BelowMinimumArg::Keep => BelowMinimum::Keep,
+                    BelowMinimumArg::Drop => BelowMinimum::Drop,
+                },
+                smoothing: args.smooth,
+            };
+            let aligned = SparselyAligned::new(reader, estimated, &points, options)
+                .context("sparse alignment failed")?;
+            print_fits(&aligned);
+            let report = aligned.report().clone();
+            (
+                Box::new(aligned) as Box<dyn DatasetSequence>,
+                EstimatedDepth::Own,
+                Some(report),
+            )
+        }
+    };
     let depth_format = match args.depth_format {
         DepthFormatArg::Npy => DepthFormat::Npy,
         DepthFormatArg::Exr => DepthFormat::Exr,
@@ -348,6 +539,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     )
     .with_context(|| format!("cannot write {}", args.out.display()))?;
     progress.finish_and_clear();
+    if let Some(report) = &alignment {
+        report
+            .write(&staged.dir().join(REPORT_FILE))
+            .with_context(|| format!("cannot write {}", args.out.display()))?;
+    }
     staged.commit()?;
     let sequence = Sequence::open(&args.out)
         .with_context(|| format!("cannot reopen the written {}", args.out.display()))?;

@@ -816,6 +816,10 @@ impl DatasetSequence for Colmap {
         &self.summary
     }
 
+    fn observed_points(&self) -> Option<Vec<Vec<[f64; 3]>>> {
+        self.sparse_points()
+    }
+
     fn frame_count(&self) -> usize {
         self.frames.len()
     }

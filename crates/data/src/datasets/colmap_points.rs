@@ -54,7 +54,7 @@ pub fn read_points_text(path: &Path) -> Result<Vec<ColmapPoint>, DataError> {
         }
         let tokens: Vec<&str> = line.split_whitespace().collect();
         let bad = |what: &str| DataError::invalid(path, format!("line {line_number}: {what}"));
-        if tokens.len() < 8 || (tokens.len() - 8) % 2 != 0 {
+        if tokens.len() < 8 || !(tokens.len() - 8).is_multiple_of(2) {
             return Err(bad(
                 "expected POINT3D_ID X Y Z R G B ERROR and IMAGE_ID POINT2D_IDX pairs",
             ));

@@ -104,6 +104,12 @@ pub trait DatasetSequence: Send + Sync {
     fn has_gt(&self) -> bool {
         self.summary().has_gt
     }
+
+    /// Per frame, the world positions of the sparse points its image observes, where the data
+    /// set has them (a COLMAP model's `points3D` tracks); see [`sparse_alignment`].
+    fn observed_points(&self) -> Option<Vec<Vec<[f64; 3]>>> {
+        None
+    }
 }
 
 /// Fails with an error naming `path` unless it is a folder.

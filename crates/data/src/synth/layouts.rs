@@ -4,7 +4,8 @@
 //! - [`write_colmap_workspace`]: `images/`, `sparse/` (cameras, images, `points3D` with
 //!   tracks) and `stereo/depth_maps/IMAGE.{geometric,photometric}.bin`, as `colmap
 //!   image_undistorter` + `patch_match_stereo` leave a dense workspace; the geometric maps are
-//!   the ground truth, the photometric ones 2 % farther (so a test sees which was read).
+//!   the ground truth, the photometric ones 2 % farther (so a test sees which was read); and,
+//!   which no real workspace has, `gt/NAME.npy` to score against.
 //! - [`write_tum_layout`]: `rgb/`, `depth/` (16-bit PNG at 5000 per metre), `rgb.txt`,
 //!   `depth.txt` and a camera-to-world `groundtruth.txt`, timestamps jittered, with comments,
 //!   blank lines, a repeated line and one frame's pose left out.
@@ -128,12 +129,13 @@ pub fn write_colmap_workspace(
     workspace: &Path,
     options: &SparseModelOptions,
 ) -> Result<(), DataError> {
-    let (images, sparse, maps) = (
+    let (images, sparse, maps, gt) = (
         workspace.join("images"),
         workspace.join("sparse"),
         workspace.join("stereo/depth_maps"),
+        workspace.join("gt"),
     );
-    for dir in [&images, &sparse, &maps] {
+    for dir in [&images, &sparse, &maps, &gt] {
         create_dir(dir)?;
     }
     let k = sequence.intrinsics();
@@ -156,6 +158,7 @@ pub fn write_colmap_workspace(
         let name = format!("{}.png", sequence.frame_name(i));
         write_rgb8(images.join(&name), &sequence.read_rgb8(i)?)?;
         let truth = ground_truth(sequence, i)?;
+        write_npy(gt.join(format!("{}.npy", sequence.frame_name(i))), &truth)?;
         write_colmap_array(maps.join(format!("{name}.geometric.bin")), &truth)?;
         write_colmap_array(
             maps.join(format!("{name}.photometric.bin")),

@@ -20,17 +20,25 @@
 //! A folder of estimated maps mirrors the data set: `DIR/TRAIN/A/0000/left/0006.npy` for
 //! FlyingThings3D, `DIR/alley_1/frame_0001.npy` for Sintel, `DIR/<frame>.npy` otherwise.
 //! `validation = true` holds the source's sequences out for validation.
+//!
+//! A COLMAP dense workspace takes `depth_maps = "geometric"` (default) or `"photometric"`.
+//! `align = "sparse"` scales each frame's estimate to the sparse points it observes (the COLMAP
+//! model's tracks, or `points = "FILE"` in world coordinates), with `min_points` (10),
+//! `below_min = "keep"|"drop"` and `smooth` (0) as in `tcod convert --align sparse`.
 
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use tcod_data::datasets::colmap::{Colmap, ColmapOptions};
+use tcod_data::datasets::colmap::{Colmap, ColmapOptions, DenseMaps};
 use tcod_data::datasets::estimated::{DepthEncoding, EstimatedDepth, EstimatedFolder};
 use tcod_data::datasets::flyingthings3d::{self, FlyingThings3D, FlyingThingsOptions};
 use tcod_data::datasets::native::NativeFolder;
 use tcod_data::datasets::scannet::{ScanNet, ScanNetOptions};
 use tcod_data::datasets::sintel::{self, Camera, Pass, Sintel};
+use tcod_data::datasets::sparse_alignment::{
+    BelowMinimum, SparseAlignOptions, SparsePoints, SparselyAligned,
+};
 use tcod_data::datasets::DatasetSequence;
 use tcod_data::synth::rng::{derive_seed, tag};
 use tcod_geometry::Intrinsics;
@@ -93,6 +101,24 @@ pub struct SourceConfig {
     /// Hold this source's sequences out for validation.
     #[serde(default)]
     pub validation: bool,
+    /// COLMAP dense workspace: which depth maps (`geometric`, the default, or `photometric`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_maps: Option<DenseMaps>,
+    /// `sparse`: scale and shift each frame's estimate to its sparse points.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub align: Option<String>,
+    /// `align = "sparse"`: a world-coordinate point file instead of the COLMAP tracks.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub points: Option<PathBuf>,
+    /// `align = "sparse"`: the fewest points a frame's fit rests on (10).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_points: Option<usize>,
+    /// `align = "sparse"`: frames with fewer points are kept unscaled (`keep`) or dropped.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub below_min: Option<BelowMinimum>,
+    /// `align = "sparse"`: half-width of a moving median of the fits over frames (0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub smooth: Option<usize>,
 }
 
 impl SourceConfig {
@@ -160,6 +186,43 @@ impl SourceConfig {
         self.encoding()
             .validate()
             .map_err(|e| format!("{}: {e}", field("baseline")))?;
+        if self.depth_maps.is_some() && self.kind != SourceKind::Colmap {
+            return Err(format!(
+                "{}: for colmap dense workspaces only",
+                field("depth_maps")
+            ));
+        }
+        match self.align.as_deref() {
+            None => {
+                let sparse_only = self.points.is_some()
+                    || self.min_points.is_some()
+                    || self.below_min.is_some()
+                    || self.smooth.is_some();
+                if sparse_only {
+                    return Err(format!(
+                        "{}: points, min_points, below_min and smooth need align = \"sparse\"",
+                        field("align")
+                    ));
+                }
+            }
+            Some("sparse") => {
+                if self.estimator.is_some() {
+                    return Err(format!(
+                        "{}: sparse alignment scales an estimate without ground truth; the simulator makes one from it: give estimated = \"DIR\"",
+                        field("align")
+                    ));
+                }
+                if self.points.is_none() && self.kind != SourceKind::Colmap {
+                    return Err(format!(
+                        "{}: only colmap has sparse points of its own: give points = \"FILE\"",
+                        field("points")
+                    ));
+                }
+            }
+            Some(other) => {
+                return Err(format!("{}: {other:?} is not \"sparse\"", field("align")));
+            }
+        }
         let needs_estimate = matches!(self.kind, SourceKind::Flyingthings3d | SourceKind::Sintel);
         if needs_estimate && self.estimator.is_none() && self.estimated.is_none() {
             return Err(format!(
@@ -347,23 +410,53 @@ pub fn open_dataset_sources(
     let mut sources: Vec<Arc<dyn SequenceSource>> = Vec::new();
     // The first sequences' summaries in full; a whole FlyingThings3D split has thousands.
     let mut shown = 0;
-    let mut add =
-        |reader: Box<dyn DatasetSequence>, relative: PathBuf| -> Result<(), SampleError> {
-            if shown < SUMMARIES_SHOWN {
-                eprint!("{}", reader.summary());
-            } else if shown == SUMMARIES_SHOWN {
-                eprintln!("(further sequences of this source opened without their summaries)");
+    let mut add = |reader: Box<dyn DatasetSequence>,
+                   relative: PathBuf|
+     -> Result<(), SampleError> {
+        if shown < SUMMARIES_SHOWN {
+            eprint!("{}", reader.summary());
+        } else if shown == SUMMARIES_SHOWN {
+            eprintln!("(further sequences of this source opened without their summaries)");
+        }
+        shown += 1;
+        let name = reader.summary().description.clone();
+        let mut estimated = config.estimated_depth(&name, &relative)?;
+        let mut reader = reader;
+        if config.align.is_some() {
+            let points = match &config.points {
+                Some(path) => SparsePoints::read_world(path)?,
+                None => SparsePoints::Observed(reader.observed_points().ok_or_else(|| {
+                    SampleError::Source {
+                        source_name: name.clone(),
+                        reason: "has no sparse points (points3D) for align = \"sparse\"".into(),
+                    }
+                })?),
+            };
+            let mut options = SparseAlignOptions::default();
+            options.fit.min_samples = config.min_points.unwrap_or(options.fit.min_samples).max(2);
+            options.below_minimum = config.below_min.unwrap_or_default();
+            options.smoothing = config.smooth.unwrap_or(0);
+            let aligned = SparselyAligned::new(reader, estimated, &points, options)?;
+            for line in aligned
+                .summary()
+                .notes
+                .iter()
+                .chain(&aligned.summary().warnings)
+            {
+                if line.starts_with("sparse alignment") {
+                    eprintln!("  {line}");
+                }
             }
-            shown += 1;
-            let name = reader.summary().description.clone();
-            let estimated = config.estimated_depth(&name, &relative)?;
-            sources.push(Arc::new(DatasetSource::new(
-                reader,
-                estimated,
-                cache.clone(),
-            )?));
-            Ok(())
-        };
+            reader = Box::new(aligned);
+            estimated = EstimatedDepth::Own;
+        }
+        sources.push(Arc::new(DatasetSource::new(
+            reader,
+            estimated,
+            cache.clone(),
+        )?));
+        Ok(())
+    };
     let root = &config.root;
     match config.kind {
         SourceKind::Native | SourceKind::Blender => {
@@ -379,7 +472,15 @@ pub fn open_dataset_sources(
             PathBuf::new(),
         )?,
         SourceKind::Colmap => add(
-            Box::new(Colmap::open(root, ColmapOptions::default())?),
+            Box::new(Colmap::open(
+                root,
+                ColmapOptions {
+                    dense_maps: config.depth_maps.unwrap_or_default(),
+                    // With sparse alignment the points fix the scale, not the ground truth.
+                    align_scale: config.align.is_none(),
+                    ..ColmapOptions::default()
+                },
+            )?),
             PathBuf::new(),
         )?,
         SourceKind::Sintel => {
