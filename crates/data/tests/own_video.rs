@@ -164,6 +164,26 @@ fn a_tum_copy_converts_back_to_the_original_poses() {
             .any(|w| w.contains("no depth map"))),
         Err(error) => assert!(error.to_string().contains("no colour frame"), "{error}"),
     }
+    // Without the lists: rgb/ and depth/ named by timestamp, beside a trajectory named on
+    // its own (as a SLAM system writes one next to any image + depth folder).
+    let trajectory = dir.path().join("slam.txt");
+    std::fs::rename(tum_dir.join("groundtruth.txt"), &trajectory).unwrap();
+    std::fs::remove_file(tum_dir.join("rgb.txt")).unwrap();
+    std::fs::remove_file(tum_dir.join("depth.txt")).unwrap();
+    let folders = Tum::open(
+        &tum_dir,
+        TumOptions {
+            poses: Some(trajectory),
+            ..TumOptions::new(*sequence.intrinsics())
+        },
+    )
+    .unwrap();
+    assert_eq!(folders.frame_count(), FRAMES - 1);
+    for (read, &original) in kept.iter().enumerate() {
+        assert_eq!(folders.frame_name(read), reader.frame_name(read));
+        assert!(max_pose_error(&folders.pose(read), sequence.pose(original)) < 1e-6);
+    }
+    assert!(folders.summary().notes[0].contains("timestamps from the file names"));
 }
 
 /// Pooled mean |d − g| / g over the pixels where both are valid.
@@ -274,6 +294,41 @@ fn monocular_depth_scaled_by_sparse_points_is_nearly_as_good_as_aligned_to_the_t
         "{rae_sparse} vs {rae_oracle}"
     );
     assert!(rae_raw > 3.0 * rae_sparse);
+
+    // The same points as a world-coordinate file, projected into every frame (no tracks):
+    // points hidden behind surfaces are outliers the fit rejects.
+    let world = SparsePoints::read_world(&workspace.join("sparse/points3D.txt")).unwrap();
+    let projected = SparselyAligned::new(
+        Box::new(open()),
+        EstimatedDepth::Own,
+        &world,
+        SparseAlignOptions::default(),
+    )
+    .unwrap();
+    let from_world: Vec<DepthMap> = (0..FRAMES)
+        .map(|i| projected.read_frame(i).unwrap().depth.unwrap())
+        .collect();
+    let rae_world = rae(&from_world, &truths);
+    eprintln!("RAE with the points projected from a world file: {rae_world:.5}");
+    assert!(rae_world <= 1.1 * rae_oracle, "{rae_world} vs {rae_oracle}");
+
+    // Smoothing applies the moving median of the neighbours' fits.
+    let smoothed = SparselyAligned::new(
+        Box::new(open()),
+        EstimatedDepth::Own,
+        &SparsePoints::Observed(observed.clone()),
+        SparseAlignOptions {
+            smoothing: 1,
+            ..SparseAlignOptions::default()
+        },
+    )
+    .unwrap();
+    let fits = &smoothed.report().frames;
+    let scales: Vec<f64> = fits.iter().map(|f| f.fitted.unwrap().scale).collect();
+    let mut window = scales[1..4].to_vec();
+    window.sort_by(f64::total_cmp);
+    assert_eq!(fits[2].applied.unwrap().scale, window[1]);
+    assert_eq!(fits[2].fitted, aligned.report().frames[2].fitted);
 
     // A frame without points: left unscaled (named) or dropped, as asked.
     let mut thinned = observed.clone();

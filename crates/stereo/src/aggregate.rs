@@ -45,13 +45,19 @@ fn path_step(
     let upper = &previous[2..count + 2];
     let next = &mut next[1..count + 1];
     let sum = &mut sum[..count];
-    let jump = previous_min + p2;
+    // Wrapping arithmetic that never wraps (every value stays below SENTINEL + P2, the sum of
+    // eight paths below 2¹⁵): it keeps debug builds' overflow checks, which would stop the loop
+    // vectorising, out of it.
+    let jump = previous_min.wrapping_add(p2);
     let mut new_min = u16::MAX;
     for i in 0..count {
-        let best = centre[i].min(lower[i] + p1).min(upper[i] + p1).min(jump);
-        let value = costs[i] as u16 + (best - previous_min);
+        let best = centre[i]
+            .min(lower[i].wrapping_add(p1))
+            .min(upper[i].wrapping_add(p1))
+            .min(jump);
+        let value = (costs[i] as u16).wrapping_add(best.wrapping_sub(previous_min));
         next[i] = value;
-        sum[i] += value;
+        sum[i] = sum[i].wrapping_add(value);
         new_min = new_min.min(value);
     }
     new_min
