@@ -50,16 +50,28 @@ fn luma(r: u32, g: u32, b: u32) -> u8 {
 }
 
 /// The census bit strings of `image` (1 channel), row-major. Bits are ordered by window row,
-/// then column, the centre left out.
+/// then column, the centre left out, the first comparison the most significant bit.
+///
+/// The comparisons are gathered eight at a time in byte planes (32 pixels per AVX2
+/// instruction instead of 4 for 64-bit codes), and the planes are joined into codes at the end.
 pub fn census_transform(isa: Isa, image: &GrayImage, window: Census) -> Vec<u64> {
     let (width, height) = image.size();
     let radius = window.radius();
+    let comparisons = window.max_cost() as usize;
+    let plane_count = comparisons.div_ceil(8);
     let pixels = image.data();
     let mut out = vec![0u64; width * height];
     out.par_chunks_mut(width.max(1)).enumerate().for_each_init(
-        || vec![0u8; width + 2 * radius],
-        |padded, (y, codes)| {
+        || {
+            (
+                vec![0u8; width + 2 * radius],
+                vec![0u8; plane_count * width],
+            )
+        },
+        |(padded, planes), (y, codes)| {
             let centre = &pixels[y * width..(y + 1) * width];
+            planes.fill(0);
+            let mut done = 0;
             for dy in -(radius as isize)..=radius as isize {
                 let source_y = (y as isize + dy).clamp(0, height as isize - 1) as usize;
                 let line = &pixels[source_y * width..(source_y + 1) * width];
@@ -67,33 +79,40 @@ pub fn census_transform(isa: Isa, image: &GrayImage, window: Census) -> Vec<u64>
                 padded[radius..radius + width].copy_from_slice(line);
                 padded[..radius].fill(line[0]);
                 padded[radius + width..].fill(line[width - 1]);
-                census_row(isa, centre, padded, radius, dy == 0, codes);
+                for offset in 0..=2 * radius {
+                    if dy == 0 && offset == radius {
+                        continue;
+                    }
+                    let plane = &mut planes[(done / 8) * width..(done / 8 + 1) * width];
+                    compare_into_plane(isa, centre, &padded[offset..offset + width], plane);
+                    done += 1;
+                }
             }
+            join_planes(isa, planes, width, codes);
         },
     );
     out
 }
 
-/// Shifts one window row's comparisons into `codes`: for each column offset, one bit per
-/// pixel, the loop over pixels innermost so it vectorises.
+/// Shifts one comparison per pixel into a byte plane: `plane = plane << 1 | (neighbour < centre)`.
 #[inline(always)]
-fn census_row_body(
-    centre: &[u8],
-    padded: &[u8],
-    radius: usize,
-    is_centre_row: bool,
-    codes: &mut [u64],
-) {
-    let width = centre.len();
-    for offset in 0..=2 * radius {
-        if is_centre_row && offset == radius {
-            continue;
-        }
-        let shifted = &padded[offset..offset + width];
-        for ((code, &c), &n) in codes.iter_mut().zip(centre).zip(shifted) {
-            *code = (*code << 1) | u64::from(n < c);
+fn compare_into_plane_body(centre: &[u8], neighbours: &[u8], plane: &mut [u8]) {
+    for ((bits, &c), &n) in plane.iter_mut().zip(centre).zip(neighbours) {
+        *bits = (*bits << 1) | u8::from(n < c);
+    }
+}
+
+dispatch!(fn compare_into_plane(centre: &[u8], neighbours: &[u8], plane: &mut [u8]) => compare_into_plane_body);
+
+/// Each pixel's code from its byte planes, the first plane the most significant byte.
+#[inline(always)]
+fn join_planes_body(planes: &[u8], width: usize, codes: &mut [u64]) {
+    codes.fill(0);
+    for plane in planes.chunks_exact(width) {
+        for (code, &bits) in codes.iter_mut().zip(plane) {
+            *code = (*code << 8) | u64::from(bits);
         }
     }
 }
 
-dispatch!(fn census_row(centre: &[u8], padded: &[u8], radius: usize, is_centre_row: bool, codes: &mut [u64]) => census_row_body);
+dispatch!(fn join_planes(planes: &[u8], width: usize, codes: &mut [u64]) => join_planes_body);
