@@ -1,4 +1,4 @@
-"""Blender fine-tuning renders for tcod (SPEC §3, supplement A3), written as native sequences.
+"""Blender fine-tuning renders for tcod (docs/method.md §3, supplement A3), written as native sequences.
 
 Run with Blender 3.4 or newer (Debian's `blender` package is 3.4.1):
 
@@ -16,7 +16,7 @@ Output, per sequence `DIR/seq_NNNN/`:
 
     scene.json        the scene description (objects, figures, trajectories, settings): the same
                       seed gives the same file, byte for byte
-    left/, right/     one native sequence per camera (SPEC §4):
+    left/, right/     one native sequence per camera (docs/method.md §4):
         sequence.json   size, intrinsics, OpenCV world-to-camera pose of every frame
         rgb/NNNNNN.png  8-bit RGB
         gt/NNNNNN.npy   ground-truth z-depth in metres (float32 H x W)

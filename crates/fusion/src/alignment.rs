@@ -1,5 +1,5 @@
 //! Optional tiled scale-and-shift alignment of `d_t` to the static part of the prior
-//! (SPEC §1, for monocular input whose scale drifts from frame to frame).
+//! (docs/method.md §1, for monocular input whose scale drifts from frame to frame).
 //!
 //! The fit is least squares in inverse depth, `scale·(1/d_t) + shift ≈ 1/d_p`, per tile with
 //! bilinear blending of the tile factors (the geometry crate's `fit_tiled_scale_shift`), over

@@ -1,14 +1,14 @@
 //! The image-space equations of the paper, per pixel: Eq. 1 (temporal blend) and Eqs. 2–4
-//! (spatial fusion), with the guards SPEC leaves to us for invalid depths.
+//! (spatial fusion), with the guards the method leaves to us for invalid depths.
 
 use tcod_geometry::{is_valid_depth, DepthMap, Image};
 
 /// Prepares Θ's raw output for Eq. 1, in place:
 /// - clamps α to [0, 1] (a non-finite α counts as 1: trust the observation);
 /// - `no_temporal_fusion` (Table 4 ablation) sets α = 0;
-/// - where there is no prior (`d_p` invalid), α = 1 (SPEC §1 step 2);
+/// - where there is no prior (`d_p` invalid), α = 1 (docs/method.md §1 step 2);
 /// - where `d_t` is invalid but a prior exists, α = 0: there is nothing to blend the prior
-///   with, so the prior fills the hole (our choice; SPEC leaves invalid `d_t` open).
+///   with, so the prior fills the hole (our choice; the method leaves invalid `d_t` open).
 pub fn resolve_alpha(
     alpha: &mut Image<f32>,
     depth: &DepthMap,
@@ -72,7 +72,7 @@ pub fn observation_confidence(log_uncertainty: &Image<f32>, depth: &DepthMap) ->
     Image::from_vec(depth.width(), depth.height(), 1, data).expect("same shape as the inputs")
 }
 
-/// Eq. 4 with SPEC's reading of its α: `β = (1−α)·box(w_p)·exp(−Φ(d_f, c_t))`, 0 where `d_f`
+/// Eq. 4 with docs/method.md's reading of its α: `β = (1−α)·box(w_p)·exp(−Φ(d_f, c_t))`, 0 where `d_f`
 /// is invalid. `filtered_prior_confidence` is `box(w_p)`.
 pub fn prior_confidence_weight(
     alpha: &Image<f32>,

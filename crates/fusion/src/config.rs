@@ -1,5 +1,5 @@
 //! Every tunable of the online pipeline, with the values of the authors' release as defaults
-//! (SPEC §1). Serialised as TOML (`fusion.toml`) or inside a model bundle's manifest.
+//! (docs/method.md §1). Serialised as TOML (`fusion.toml`) or inside a model bundle's manifest.
 
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -26,7 +26,7 @@ pub struct FusionConfig {
     /// ρ ← β + γ accumulates like the weight of a TSDF (ρ ≈ ρ + γ on a static surface) up to
     /// max_w, which is what makes the clamp and the "normalised confidence" threshold meaningful.
     /// `true`: `w_p` is ρ/max_w ∈ [0, 1]; ρ then never exceeds about 2 and the clamp never acts.
-    /// SPEC leaves the unit open; the release's threshold `0.15/max_w` is on the normalised scale.
+    /// the method leaves the unit open; the release's threshold `0.15/max_w` is on the normalised scale.
     pub normalise_prior_confidence: bool,
     /// The box filter of `w_p`, done as the release does it: bilinear resampling down by this
     /// factor, then bilinear back up to H×W. 0 or 1 switches it off. Release: 8.
@@ -39,7 +39,7 @@ pub struct FusionConfig {
     pub z_near: f32,
     /// Far clipping distance (metres). Release: 1000.
     pub z_far: f32,
-    /// Hole-filling passes of the splat (SPEC §1 step 1). Release: 2.
+    /// Hole-filling passes of the splat (docs/method.md §1 step 1). Release: 2.
     pub hole_filling_iterations: usize,
     /// Background removal of the splat: an occupied pixel of depth z is a background point
     /// when every one-sided mask holds a neighbour with `z_n·(1 + background_ratio) < z`.
@@ -65,7 +65,7 @@ pub struct FusionConfig {
     pub no_global_pc: bool,
 }
 
-/// Tiled scale-and-shift alignment of `d_t` against the static part of the prior (SPEC §1),
+/// Tiled scale-and-shift alignment of `d_t` against the static part of the prior (docs/method.md §1),
 /// least squares in inverse depth, per-tile factors blended bilinearly.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

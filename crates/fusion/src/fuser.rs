@@ -1,4 +1,4 @@
-//! The online fuser: one call per frame runs the whole per-frame algorithm of SPEC §1.
+//! The online fuser: one call per frame runs the whole per-frame algorithm of docs/method.md §1.
 //!
 //! ```text
 //! prior (d_p, c_p, w_p)  ← splat(P)            (t = 0: d_p = d_t, c_p = c_t, w_p = 1)
@@ -11,7 +11,7 @@
 //! P ← update(P; d_t, c_t, α, β, γ)                                          (step 4)
 //! ```
 //!
-//! Choices SPEC leaves open, made here: Θ sees the unaligned `d_t` (the alignment needs α to
+//! Choices the method leaves open, made here: Θ sees the unaligned `d_t` (the alignment needs α to
 //! know the static region); the aligned `d_t` then replaces `d_t` in everything after Θ (the
 //! release uses it in Eq. 1 only, which mixes two scales in Eq. 2 for monocular input). The
 //! first frame's prior is `d_t` itself, so its outlier filter is skipped.

@@ -1,4 +1,4 @@
-//! The online pipeline of SPEC §1: render the prior from the global point cloud, temporal
+//! The online pipeline of docs/method.md §1: render the prior from the global point cloud, temporal
 //! fusion (Θ, Eq. 1), spatial fusion (Φ, Eqs. 2–4) and the point-cloud update, with the
 //! release's refinements and the paper's ablations as settings of [`FusionConfig`].
 //!

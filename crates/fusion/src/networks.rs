@@ -2,7 +2,7 @@
 //! doubles alike.
 //!
 //! All images are H×W row-major: depth maps in metres (0 = invalid), colours RGB in [0, 1]
-//! (three interleaved channels). Each network sees inverse depth internally (SPEC §1); that
+//! (three interleaved channels). Each network sees inverse depth internally (docs/method.md §1); that
 //! conversion belongs to the implementation, not to the caller.
 
 use crate::error::FusionError;

@@ -1,4 +1,4 @@
-//! Step 1 of SPEC §1: the prior `(d_p, c_p, w_p)` of a frame, rendered from the global point
+//! Step 1 of docs/method.md §1: the prior `(d_p, c_p, w_p)` of a frame, rendered from the global point
 //! cloud with the geometry crate's splat and cleaned by the release's refinements.
 
 use crate::config::FusionConfig;
@@ -19,7 +19,7 @@ pub struct Prior {
 }
 
 impl Prior {
-    /// The prior of the first frame: `d_p = d_t`, `c_p = c_t` (SPEC §1), and `w_p = 1` where
+    /// The prior of the first frame: `d_p = d_t`, `c_p = c_t` (docs/method.md §1), and `w_p = 1` where
     /// `d_t` is valid (the release sets the first prior's confidence to one; in units of ρ that
     /// is the weight of one observation).
     pub fn of_first_frame(depth: &DepthMap, rgb: &Image<f32>) -> Self {
@@ -58,7 +58,7 @@ pub fn prior_splat_config(config: &FusionConfig) -> SplatConfig {
     splat_config
 }
 
-/// Renders the cloud into the frame (SPEC §1 step 1); `w_p` comes back in the configured unit.
+/// Renders the cloud into the frame (docs/method.md §1 step 1); `w_p` comes back in the configured unit.
 pub fn render_prior(
     cloud: &GlobalPointCloud,
     intrinsics: &Intrinsics,
@@ -89,7 +89,7 @@ pub fn render_prior(
 
 /// The release's outlier filter of the prior: pixels whose depth differs from their 3×3 median
 /// by more than `threshold` take the median depth and colour. The release also replaces the
-/// confidence by its 3×3 median everywhere; SPEC does not ask for it and the box filter of
+/// confidence by its 3×3 median everywhere; the method does not ask for it and the box filter of
 /// `w_p` smooths it anyway, so the confidence is left as rendered. Returns the pixels replaced.
 pub fn reject_outliers(prior: &mut Prior, threshold: f32) -> usize {
     let (depth, colour, replaced) = filter_prior_outliers(&prior.depth, &prior.colour, threshold);

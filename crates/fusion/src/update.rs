@@ -1,4 +1,4 @@
-//! Step 4 of SPEC §1: the update of the global point cloud from one fused frame.
+//! Step 4 of docs/method.md §1: the update of the global point cloud from one fused frame.
 //!
 //! For every point `x` the association pass gives its sub-pixel projection `x̂` and whether it
 //! won its fine pixel (visible and unoccluded). A won point in a static region
@@ -8,7 +8,7 @@
 //! reached, become new points with `ρ = γ`. Confidences are clamped to `max_w` and points under
 //! ε are removed.
 //!
-//! Choices SPEC leaves open, made here:
+//! Choices the method leaves open, made here:
 //! - `z_t[x̂]` is the back-projection of the bilinearly sampled `d_t` at `x̂` along the ray of
 //!   `x̂`, so a point only moves along its viewing ray (no sideways drift from mixing four
 //!   neighbouring rays); `d_t` is the observed depth (paper: "the inverse projection of d^t").
@@ -56,7 +56,7 @@ pub struct UpdateStats {
     pub added: usize,
 }
 
-/// Updates `cloud` in place from one frame (SPEC §1 step 4).
+/// Updates `cloud` in place from one frame (docs/method.md §1 step 4).
 pub fn update_point_cloud(
     cloud: &mut GlobalPointCloud,
     inputs: &UpdateInputs,

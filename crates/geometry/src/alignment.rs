@@ -1,6 +1,6 @@
 //! Least-squares alignment of one image of values to another: `scale·x + shift ≈ y`.
 //!
-//! The fusion aligns monocular input depth to the static prior in **inverse depth** (SPEC §1,
+//! The fusion aligns monocular input depth to the static prior in **inverse depth** (docs/method.md §1,
 //! refinements); these functions work on any values, so callers pass inverse depths.
 //! - [`fit_scale_shift`] / [`fit_scale`]: one global fit over masked samples.
 //! - [`fit_tiled_scale_shift`]: the release's tiled version: square tiles of side `W/4`, each

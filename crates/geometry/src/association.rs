@@ -1,4 +1,4 @@
-//! The association pass of the point-cloud update (SPEC §1 step 4): which point is the
+//! The association pass of the point-cloud update (docs/method.md §1 step 4): which point is the
 //! front-most one at each fine pixel, and where every point lands in the frame.
 //!
 //! It runs the same projection and Z-buffer core as the splat renderer

@@ -2,7 +2,7 @@
 //!
 //! Pixel `(x, y)` has its centre at `(x, y)`. A sample needs its whole 2×2 support inside the
 //! image (and, for [`sample_depth`], four valid depths): otherwise it is invalid. This is the rule
-//! the metrics use (SPEC §5).
+//! the metrics use (docs/method.md §5).
 
 use crate::image::{is_valid_depth, Image};
 

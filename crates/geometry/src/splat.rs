@@ -1,4 +1,4 @@
-//! The splat renderer (SPEC §1 step 1): points with colour and confidence → depth, colour and
+//! The splat renderer (docs/method.md §1 step 1): points with colour and confidence → depth, colour and
 //! confidence images. It is the project's only renderer of point clouds; the prior of the
 //! online fusion and the ground-truth reprojection of the training data both come from here.
 //!

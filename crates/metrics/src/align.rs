@@ -1,4 +1,4 @@
-//! Per-frame alignment of monocular predictions (SPEC §5): before scoring, each predicted frame
+//! Per-frame alignment of monocular predictions (docs/method.md §5): before scoring, each predicted frame
 //! is mapped by the least-squares scale (and shift) **in inverse depth** that best matches the
 //! ground truth over the pixels where both are valid: minimise `Σ (s·(1/d) + b − 1/g)²`, then
 //! `d' = 1 / (s/d + b)`. Where `s/d + b ≤ 0` the aligned depth is invalid (0).

@@ -1,4 +1,4 @@
-//! Sequence-level scoring: every metric of SPEC §5 over one prediction of one sequence.
+//! Sequence-level scoring: every metric of docs/method.md §5 over one prediction of one sequence.
 //!
 //! Frames are read one at a time through a [`FrameSource`] (so long sequences never sit in
 //! memory at once), aligned to the ground truth if asked, and scored pair by pair. OPW and RTC

@@ -1,4 +1,4 @@
-//! The paper's evaluation (§4.4, SPEC §5): temporal metrics (OPW, SC, RTC, TCC, TCM), spatial
+//! The paper's evaluation (§4.4, docs/method.md §5): temporal metrics (OPW, SC, RTC, TCC, TCM), spatial
 //! metrics (RAE, RMS, RMS(log), δ1–3, SD(L1)), Video Depth Anything's TAE, their masks, SSIM,
 //! per-frame alignment of monocular predictions, a classical dense optical flow, sequence-level
 //! reports and EPI pictures.

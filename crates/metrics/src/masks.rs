@@ -1,4 +1,4 @@
-//! Which pixels a metric may look at (SPEC §5).
+//! Which pixels a metric may look at (docs/method.md §5).
 //!
 //! A temporal pair (t, t+1) keeps pixel x of frame t when the colour of frame t+1 warped back
 //! along the correspondence matches `c_t` (`exp(−κ·‖c_t − c_w^{t+1}‖₂) > 1e-2`, κ = 50, colours

@@ -1,4 +1,4 @@
-//! Per-pixel accuracy against ground truth (SPEC §5). RAE, RMS, RMS(log) and δ1–3 pool every
+//! Per-pixel accuracy against ground truth (docs/method.md §5). RAE, RMS, RMS(log) and δ1–3 pool every
 //! valid pixel of every frame; SD(L1) is the sample standard deviation (n − 1) over frames of
 //! each frame's mean L1 error. A pixel counts where the prediction is valid and the ground
 //! truth is valid and within the depth limit.

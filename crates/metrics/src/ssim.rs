@@ -1,4 +1,4 @@
-//! Structural similarity (Wang et al. 2004) with the evaluation's exact settings (SPEC §5):
+//! Structural similarity (Wang et al. 2004) with the evaluation's exact settings (docs/method.md §5):
 //! an 11-tap Gaussian window with σ = 1.5, K = (0.01, 0.03), data range 1, "valid" filtering
 //! (no padding, so the map is (W−10)×(H−10)), contrast-structure terms below zero clamped to 0,
 //! and the mean over the map. Multi-channel images average their channels' scores.

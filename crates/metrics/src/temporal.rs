@@ -1,4 +1,4 @@
-//! Temporal consistency of a depth video (paper §4.4, SPEC §5): OPW, RTC, SC, TCC and TCM,
+//! Temporal consistency of a depth video (paper §4.4, docs/method.md §5): OPW, RTC, SC, TCC and TCM,
 //! each computed per frame pair (t, t+1); a sequence's value is the mean over its pairs.
 
 use crate::masks::{occlusion_mask, DepthLimits};

@@ -1,4 +1,4 @@
-//! Acceptance test (SPEC §5): the worked example `reference/metrics/room` scored with its own
+//! Acceptance test (docs/method.md §5): the worked example `reference/metrics/room` scored with its own
 //! noisy estimate must reproduce `reference/metrics/expected.json` — within 1 % for the
 //! temporal metrics and 0.1 % for the spatial ones. Skips when `../shared` is absent.
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
-"""Θ and Φ of SPEC §2 built in PyTorch, timed on the CPU beside `tcod bench nets`.
+"""Θ and Φ of docs/method.md §2 built in PyTorch, timed on the CPU beside `tcod bench nets`.
 
-The networks are written from the layer lists of SPEC §2 (the same shapes, parameter counts and
+The networks are written from the layer lists of docs/method.md §2 (the same shapes, parameter counts and
 operators as tcod's), with PyTorch's default initialisation: the weights do not change the time.
 Inputs are the deterministic ramp `tcod bench nets` uses. Not part of the test suite.
 
@@ -11,7 +11,7 @@ Inputs are the deterministic ramp `tcod bench nets` uses. Not part of the test s
 
 `--train` times one Adam step (forward, loss, backward, update) at `--batch` and `--size`
 instead, like `tcod bench train` (the loss here is a plain L1 on the output: the losses of
-SPEC §3 are a few elementwise passes, a small share of a step).
+docs/method.md §3 are a few elementwise passes, a small share of a step).
 """
 
 import argparse
@@ -102,7 +102,7 @@ def tower(first_in):
 
 
 class Temporal(nn.Module):
-    """Θ: α = sigmoid(out) of SPEC §2."""
+    """Θ: α = sigmoid(out) of docs/method.md §2."""
 
     def __init__(self):
         super().__init__()
@@ -125,7 +125,7 @@ class Temporal(nn.Module):
 
 
 class Spatial(nn.Module):
-    """Φ: s ≥ 0 of SPEC §2."""
+    """Φ: s ≥ 0 of docs/method.md §2."""
 
     def __init__(self):
         super().__init__()
@@ -157,7 +157,7 @@ def build(net):
     expected = {"temporal": 4_454_049, "spatial": 4_439_857}[net]
     count = sum(p.numel() for p in model.parameters())
     if count != expected:
-        sys.exit(f"{net}: {count} parameters, SPEC §2 says {expected}")
+        sys.exit(f"{net}: {count} parameters, docs/method.md §2 says {expected}")
     return model
 
 

@@ -1,5 +1,5 @@
 //! Parameter counts and multiply-accumulates of one forward pass, derived analytically from
-//! the layer shapes of SPEC §2.
+//! the layer shapes of docs/method.md §2.
 //!
 //! What is counted as MACs: every convolution's kernel multiply-accumulates,
 //! `C_out · C_in · k² · H_out · W_out`, which is the convention of the usual profilers (e.g.

@@ -1,4 +1,4 @@
-//! What the networks see (SPEC §1): inverse depth, planar colour, and sizes padded to a
+//! What the networks see (docs/method.md §1): inverse depth, planar colour, and sizes padded to a
 //! multiple of 16 by edge replication (split evenly, the odd pixel right/bottom), cropped back
 //! after the forward pass.
 
@@ -11,10 +11,10 @@ use crate::error::NetError;
 /// Both U-Nets pool four times: sizes must be multiples of 2⁴.
 pub const SIZE_MULTIPLE: usize = 16;
 
-/// Depths below this are clamped before inversion (SPEC §1).
+/// Depths below this are clamped before inversion (docs/method.md §1).
 pub const MIN_DEPTH: f32 = 1e-4;
 
-/// Inverse depths above this are treated as invalid and become 0 (SPEC §1, release).
+/// Inverse depths above this are treated as invalid and become 0 (docs/method.md §1, release).
 pub const MAX_INVERSE_DEPTH: f32 = 1e3;
 
 /// `1/max(d, 1e-4)`, and 0 where `d` is invalid (not finite, ≤ 0) or `1/d > 1e3`.

@@ -1,4 +1,4 @@
-//! The building blocks both networks share (SPEC §2): reflection-padded 3×3 convolutions, the
+//! The building blocks both networks share (docs/method.md §2): reflection-padded 3×3 convolutions, the
 //! per-network normalisation choice, the residual block of Θ's feature towers, and the fixed
 //! resampling operators (max-pool, bilinear ×2 and ×½).
 //!

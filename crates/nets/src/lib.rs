@@ -1,8 +1,8 @@
 //! The temporal (Θ) and spatial (Φ) fusion networks of *Temporally Consistent Online Depth
 //! Estimation Using Point-Based Fusion* (CVPR 2023), exactly as the authors released them
-//! (SPEC §2), in burn 0.22; their weight I/O (release `.pt`, safetensors, burn records), model
+//! (docs/method.md §2), in burn 0.22; their weight I/O (release `.pt`, safetensors, burn records), model
 //! bundles and complexity figures; the training losses and the frozen VGG-16 perceptual
-//! feature stack (SPEC §3).
+//! feature stack (docs/method.md §3).
 
 #![warn(missing_docs)]
 

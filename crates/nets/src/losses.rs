@@ -1,4 +1,4 @@
-//! The training losses of Θ and Φ (SPEC §3), on backend-erased, autodiff-ready tensors.
+//! The training losses of Θ and Φ (docs/method.md §3), on backend-erased, autodiff-ready tensors.
 //!
 //! Every map is `[B,1,H,W]`; `mask` is a float 0/1 map of the same shape marking valid ground
 //! truth. Every loss is a masked mean, `Σ mask·err / max(Σ mask, 1)`: means over valid pixels,
@@ -7,7 +7,7 @@
 //! datasets store invalid ground truth as 0), since `0·∞` is NaN.
 //!
 //! In training all depths (d_t, d_p, g) are inverse depths; the blend and the losses are taken
-//! in that space (SPEC §3).
+//! in that space (docs/method.md §3).
 
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Bool, Tensor};
@@ -138,7 +138,7 @@ pub fn gradient_l1(pred: Tensor<4>, target: Tensor<4>, mask: Tensor<4>) -> Tenso
 }
 
 /// L_Φ, the aleatoric loss of Kendall & Gal (2017): mean over valid pixels of
-/// `exp(−s)·|d − g| + λ_s·s`, `s` the predicted log-uncertainty (SPEC: λ_s = 0.03). Confident
+/// `exp(−s)·|d − g| + λ_s·s`, `s` the predicted log-uncertainty (docs/method.md: λ_s = 0.03). Confident
 /// pixels pay for their error, uncertain ones for their uncertainty.
 pub fn aleatoric(
     log_uncertainty: Tensor<4>,
@@ -167,7 +167,7 @@ pub struct TemporalLossTerms {
 }
 
 impl TemporalLossTerms {
-    /// `l1·L1 + bce·BCE + gradient·L_G + vgg·VGG` (SPEC: 10, 0.1, 0.05, 0.05). An absent VGG
+    /// `l1·L1 + bce·BCE + gradient·L_G + vgg·VGG` (docs/method.md: 10, 0.1, 0.05, 0.05). An absent VGG
     /// term contributes nothing, whatever its weight.
     pub fn weighted(&self, l1: f64, bce: f64, gradient: f64, vgg: f64) -> Tensor<1> {
         let total = self.l1.clone().mul_scalar(l1)

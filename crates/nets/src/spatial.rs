@@ -1,4 +1,4 @@
-//! Φ, the spatial fusion network (SPEC §2): `s = Φ(d, c) ≥ 0`, the log-uncertainty of a depth
+//! Φ, the spatial fusion network (docs/method.md §2): `s = Φ(d, c) ≥ 0`, the log-uncertainty of a depth
 //! map; its confidence is `exp(−s)`.
 
 use burn::module::Module;

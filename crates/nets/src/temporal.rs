@@ -1,4 +1,4 @@
-//! Θ, the temporal fusion network (SPEC §2): α = Θ(d_t, c_t, d_p, c_p), the weight of the
+//! Θ, the temporal fusion network (docs/method.md §2): α = Θ(d_t, c_t, d_p, c_p), the weight of the
 //! current depth `d_t` in `d_f = α·d_t + (1−α)·d_p` (the paper's convention).
 
 use crate::layers::GroupNorm;

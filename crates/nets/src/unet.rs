@@ -1,4 +1,4 @@
-//! The recursive U-Net block `U(cin, c0, cout, n, act)` of SPEC §2, unrolled into its levels.
+//! The recursive U-Net block `U(cin, c0, cout, n, act)` of docs/method.md §2, unrolled into its levels.
 //!
 //! Level `i` (0 outermost) runs `pre` at its resolution, hands `pool(f)` to level `i+1` and
 //! finishes with `post(cat(f, up(inner)))`. The innermost `process` (the `n = 1` case) is
@@ -28,7 +28,7 @@ pub struct UNet {
     pub bottom: ConvNormPair,
 }
 
-/// The shape of a U-Net block, as SPEC §2 writes it.
+/// The shape of a U-Net block, as docs/method.md §2 writes it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct UNetShape {
     /// `i`: input channels.

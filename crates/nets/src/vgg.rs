@@ -1,4 +1,4 @@
-//! The frozen VGG-16 feature stack of the perceptual loss (SPEC §3).
+//! The frozen VGG-16 feature stack of the perceptual loss (docs/method.md §3).
 //!
 //! The paper names no layers; tcod uses torchvision's `vgg16().features` up to relu3_3 and
 //! compares the relu1_2, relu2_2 and relu3_3 activations (`shared/reference/vgg/README.md`):

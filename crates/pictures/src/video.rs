@@ -3,7 +3,7 @@
 //! MP4 when `ffmpeg` is on PATH), one depth colour scale for every frame, each frame captioned
 //! with its number and the OPW of input and output for the pair (previous frame → it).
 //!
-//! OPW warps the next depth back along optical flow (SPEC §5): the sequence's own flow/ when
+//! OPW warps the next depth back along optical flow (docs/method.md §5): the sequence's own flow/ when
 //! the caller passes it, else TV-L1 flow estimated from the colour frames.
 
 use std::path::{Path, PathBuf};

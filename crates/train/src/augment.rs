@@ -1,4 +1,4 @@
-//! Training-sample augmentation of supplement A4 (SPEC §3 "Augmentation").
+//! Training-sample augmentation of supplement A4 (docs/method.md §3 "Augmentation").
 //!
 //! * colour: random brightness, contrast, saturation and hue of the RGB images;
 //! * camera shot noise: signal-dependent Gaussian noise plus a read-noise floor;

@@ -1,5 +1,5 @@
 //! Training of the temporal (Θ) and spatial (Φ) fusion networks: recipes, the training samples
-//! of SPEC §3 and their augmentation, the parallel loader, and the loops.
+//! of docs/method.md §3 and their augmentation, the parallel loader, and the loops.
 //!
 //! Layering: [`samples`] and [`augment`] hold no burn types (they work on the geometry crate's
 //! images, like the online pipeline); [`loader`] turns samples into burn batches.

@@ -112,7 +112,7 @@ pub struct PhiBatch {
 /// Stacks samples into tensors. All samples of a batch must have one size (a recipe's crop).
 #[derive(Clone, Copy, Debug)]
 pub struct SampleBatcher {
-    /// Convert depths to inverse depth (SPEC §3: the paper trains there).
+    /// Convert depths to inverse depth (docs/method.md §3: the paper trains there).
     pub inverse_depth: bool,
 }
 

@@ -73,7 +73,7 @@ fn batches_hold_inverse_depths_colours_and_the_mask() {
         let sample = generator.theta_sample(0, item).unwrap();
         for i in (0..plane).step_by(7) {
             let at = item * plane + i;
-            // The batcher's inverse depth is the networks' (SPEC §1: 1/max(d, 1e-4), 0 if invalid).
+            // The batcher's inverse depth is the networks' (docs/method.md §1: 1/max(d, 1e-4), 0 if invalid).
             assert_eq!(gt[at], inverse_depth(sample.gt.data()[i]));
             assert_eq!(depth[at], inverse_depth(sample.depth.data()[i]));
             assert_eq!(mask[at], f32::from(sample.valid.data()[i]));

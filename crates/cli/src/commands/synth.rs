@@ -41,7 +41,7 @@ pub enum DepthFormatArg {
 
 /// What each sequence folder holds, shown after `--help`.
 const LAYOUT: &str = "\
-Each sequence goes to <out>/<preset>_<iiii>/ (SPEC §4 native format): a textured room with moving \
+Each sequence goes to <out>/<preset>_<iiii>/ (docs/method.md §4 native format): a textured room with moving \
 boxes, spheres and cylinders, ray cast exactly.
   sequence.json   size, intrinsics (fx = 0.8·width), world-to-camera poses (OpenCV axes)
   rgb/            8-bit colour, anti-aliased (--samples² rays per pixel)

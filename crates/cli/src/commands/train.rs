@@ -12,7 +12,7 @@ use crate::commands::args::device_arg;
 
 #[derive(clap::Subcommand)]
 pub enum TrainCommand {
-    /// Train Θ, the temporal fusion network (L_Θ of SPEC §3 on d_f).
+    /// Train Θ, the temporal fusion network (L_Θ of docs/method.md §3 on d_f).
     Temporal(Args),
     /// Train Φ, the spatial fusion network (L_Φ on d_f of a trained Θ, Θ frozen).
     Spatial(Args),

@@ -1,5 +1,5 @@
 //! The key table: every tensor of Θ and Φ, release key ↔ burn module path, built from the
-//! networks' structure (SPEC §2) in the release's order.
+//! networks' structure (docs/method.md §2) in the release's order.
 
 use super::{KeyMapping, KeyRole};
 use crate::kind::NetKind;

@@ -1,4 +1,4 @@
-//! The training samples of SPEC §3, burn-free (like the online pipeline, they work on the
+//! The training samples of docs/method.md §3, burn-free (like the online pipeline, they work on the
 //! geometry crate's images; [`crate::loader`] turns them into tensors).
 //!
 //! A Θ sample for frame `t` of a sequence: an offset `k` drawn uniformly from the configured

@@ -35,7 +35,7 @@ pub struct PhiSample {
 }
 
 /// The Φ sample of `sample`. With [`PhiInput::Fused`], `theta` gives α and the blend is taken
-/// in inverse depth when `inverse_depth` (SPEC §3: the training blend lives where the losses
+/// in inverse depth when `inverse_depth` (docs/method.md §3: the training blend lives where the losses
 /// do), else in metres as at inference.
 pub fn phi_sample(
     sample: ThetaSample,

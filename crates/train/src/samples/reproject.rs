@@ -1,4 +1,4 @@
-//! The prior of a Θ sample (SPEC §3): the ground-truth depth and colour of frame `t − k`
+//! The prior of a Θ sample (docs/method.md §3): the ground-truth depth and colour of frame `t − k`
 //! reprojected into frame `t` with the known poses, through the very splat and splat settings
 //! of the online prior (`fusion::prior::prior_splat_config`), hole filling included.
 

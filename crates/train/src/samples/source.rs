@@ -101,7 +101,7 @@ impl FrameCache {
     }
 }
 
-/// A native sequence folder (SPEC §4) with `gt/`.
+/// A native sequence folder (docs/method.md §4) with `gt/`.
 pub struct NativeSource {
     name: String,
     sequence: Sequence,
