@@ -28,9 +28,10 @@ pub(crate) struct Penalties<'a> {
 
 /// One step along a path at one pixel. `previous` holds the path's costs at the previous pixel
 /// with a sentinel on each side (`D + 2` values), `next` receives this pixel's costs the same
-/// way (only `1..=D` is written), `sum` gets them added. Returns the new minimum.
+/// way (only `1..=D` is written), `sum` gets them added (or, with `ASSIGN`, set: the first
+/// path of a row, which saves clearing it). Returns the new minimum.
 #[inline(always)]
-fn path_step(
+fn path_step<const ASSIGN: bool>(
     costs: &[u8],
     previous: &[u16],
     previous_min: u16,
@@ -57,7 +58,11 @@ fn path_step(
             .min(jump);
         let value = (costs[i] as u16).wrapping_add(best.wrapping_sub(previous_min));
         next[i] = value;
-        sum[i] = sum[i].wrapping_add(value);
+        sum[i] = if ASSIGN {
+            value
+        } else {
+            sum[i].wrapping_add(value)
+        };
         new_min = new_min.min(value);
     }
     new_min
@@ -82,7 +87,6 @@ fn horizontal_row_body(
     scratch: &mut [u16],
 ) {
     let width = intensity.len();
-    sum.fill(0);
     let stride = disparities + 2;
     let (a, rest) = scratch.split_at_mut(stride);
     let (b, fresh) = rest.split_at_mut(stride);
@@ -101,15 +105,12 @@ fn horizontal_row_body(
                 penalties.p2_by_step[intensity[x].abs_diff(intensity[before]) as usize]
             };
             let cell = x * disparities..(x + 1) * disparities;
-            previous_min = path_step(
-                &costs[cell.clone()],
-                previous,
-                previous_min,
-                penalties.p1,
-                p2,
-                next,
-                &mut sum[cell],
-            );
+            let (costs, sum) = (&costs[cell.clone()], &mut sum[cell]);
+            previous_min = if forward {
+                path_step::<true>(costs, previous, previous_min, penalties.p1, p2, next, sum)
+            } else {
+                path_step::<false>(costs, previous, previous_min, penalties.p1, p2, next, sum)
+            };
             std::mem::swap(&mut previous, &mut next);
         }
     }
@@ -159,7 +160,7 @@ fn vertical_row_body(
             }
             _ => (fresh, 0, penalties.p2_by_step[0]),
         };
-        next_mins[x] = path_step(
+        next_mins[x] = path_step::<false>(
             &costs[x * disparities..(x + 1) * disparities],
             previous,
             previous_min,

@@ -75,6 +75,24 @@ pub fn median_filter(disparity: &[f32], width: usize, radius: usize) -> Vec<f32>
                     continue;
                 }
                 // Positive floats order like their bit patterns, which compare faster.
+                if radius == 1 && x > 0 && x + 1 < width && y > 0 && y + 1 < height {
+                    let at = |dx: usize, dy: usize| disparity[(y + dy - 1) * width + x + dx - 1];
+                    let nine = [
+                        at(0, 0),
+                        at(1, 0),
+                        at(2, 0),
+                        at(0, 1),
+                        at(1, 1),
+                        at(2, 1),
+                        at(0, 2),
+                        at(1, 2),
+                        at(2, 2),
+                    ];
+                    if nine.iter().all(|&d| d > 0.0) {
+                        *value = f32::from_bits(median_of_nine(nine.map(f32::to_bits)));
+                        continue;
+                    }
+                }
                 window.clear();
                 for ny in y.saturating_sub(radius)..(y + radius + 1).min(height) {
                     for nx in x.saturating_sub(radius)..(x + radius + 1).min(width) {
