@@ -18,7 +18,10 @@ pub fn baseline_from_poses(left: &Pose, right: &Pose) -> Result<f64, StereoError
     let rotation = cosine.acos().to_degrees();
     let baseline = offset.x;
     let off_axis = offset.y.hypot(offset.z);
-    if !(baseline > 0.0) || off_axis > MAX_OFF_AXIS * baseline || rotation > MAX_ROTATION_DEGREES {
+    // Written so that a NaN anywhere (degenerate poses) is refused too.
+    let rectified =
+        baseline > 0.0 && off_axis <= MAX_OFF_AXIS * baseline && rotation <= MAX_ROTATION_DEGREES;
+    if !rectified {
         return Err(StereoError::NotRectified {
             offset: [offset.x, offset.y, offset.z],
             rotation_degrees: rotation,
