@@ -39,6 +39,7 @@ fn eval_reproduces_the_reference_numbers_as_json() {
         ("d1", 0.001),
         ("d2", 0.001),
         ("d3", 0.001),
+        ("tae", 0.01),
     ] {
         let (got, want) = (
             report[key].as_f64().unwrap(),
