@@ -8,7 +8,7 @@
 //!   explains a scale.
 //! - [`animation`] and [`video`]: the animated PNG and MP4 of a sequence.
 //! - [`epi`]: the epipolar-plane image of one row over time.
-//! - [`contact_sheet`]: captioned grids (training samples).
+//! - [`contact_sheet`]: captioned grids; [`sample_sheet`] the sheet of a training sample.
 //! - [`curves`]: a training run's loss and validation curves, drawn with plotters on
 //!   [`plot_canvas`].
 //! - [`disparity`]: a stereo matcher's disparity, its invalid mask and the ground truth.
@@ -26,6 +26,7 @@ pub mod file;
 pub mod font;
 pub mod panels;
 pub mod plot_canvas;
+pub mod sample_sheet;
 pub mod video;
 
 pub use error::PictureError;

@@ -77,15 +77,9 @@ pub fn colourise_depth(depth: &DepthMap, range: DepthRange) -> Image<u8> {
     range.scale().colourise(&masked)
 }
 
-/// RGB in [0, 1] as 8-bit.
+/// RGB in [0, 1] as 8-bit, as the sequences' PNGs store it.
 pub fn rgb8(rgb: &Image<f32>) -> Image<u8> {
-    rgb.map(|&v| {
-        if v.is_finite() {
-            (v.clamp(0.0, 1.0) * 255.0).round() as u8
-        } else {
-            0
-        }
-    })
+    tcod_data::formats::rgb::to_rgb8(rgb)
 }
 
 /// Images of one height side by side, left to right.
