@@ -14,6 +14,7 @@ pub mod robust_fit;
 mod raster;
 pub mod sampling;
 pub mod splat;
+pub mod splat_bench;
 
 pub use association::{associate, Association, NO_POINT};
 /// The linear algebra of this crate's API (poses, points), re-exported so that callers use

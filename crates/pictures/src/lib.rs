@@ -12,7 +12,7 @@
 //! - [`curves`]: a training run's loss and validation curves, drawn with plotters on
 //!   [`plot_canvas`].
 //! - [`disparity`]: a stereo matcher's disparity, its invalid mask and the ground truth.
-//! - [`font`]: text, from a font shipped in the binary; [`file`]: the one PNG writer.
+//! - [`font`]: text, from a font shipped in the binary; [`file`](mod@file): the one PNG writer.
 
 pub mod animation;
 pub mod colour_bar;

@@ -257,7 +257,7 @@ pub fn arrange(
 const WRAPPED_TITLE_SIZE: f32 = 14.0;
 
 /// `picture` under title bars, one per line, the first line on top; a line too long for the
-/// picture's width at [`WRAPPED_TITLE_SIZE`] is wrapped at spaces, its pieces all at that size.
+/// picture's width at `WRAPPED_TITLE_SIZE` is wrapped at spaces, its pieces all at that size.
 pub fn with_titles(picture: &Image<u8>, lines: &[&str]) -> Image<u8> {
     let room = picture.width().saturating_sub(8);
     let mut bars: Vec<(String, bool)> = Vec::new();
