@@ -155,7 +155,12 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
         Network::Temporal => recipe.vgg_weights_needed().map_err(TrainError::Setup)?,
         Network::Spatial => None,
     };
-    let sources = open_sources(&recipe.data)?;
+    // `estimator = "sgm"` sources cache the matcher's maps beside the run.
+    let mut data = recipe.data.clone();
+    for source in &mut data.sources {
+        source.sgm_cache = Some(out.join("sgm-cache"));
+    }
+    let sources = open_sources(&data)?;
     let training = Arc::new(SampleGenerator::new(
         sources.training,
         recipe.sample_settings(true),

@@ -10,7 +10,9 @@
 //! # scene = "A/0000"           # one scene; default: every scene of the split (Sintel: all)
 //! pass = "clean"               # FlyingThings3D default clean, Sintel default final
 //! camera = "left"              # left (default), right, or both (FlyingThings3D)
-//! estimator = "stereo"         # the simulator, or: estimated = "DIR" (+ inverse, or baseline & focal)
+//! estimator = "stereo"         # the simulator ("stereo", "mono"), "sgm" (tcod's matcher on the
+//!                              # stereo pairs, cached in RUN/sgm-cache), or estimated = "DIR"
+//!                              # (+ inverse, or baseline & focal)
 //! # dataset_focal = 450        # FlyingThings3D's focal length (1050 px; 450 for Driving's 15 mm)
 //! ```
 //! `root` (alias `path`) is the data set root for FlyingThings3D and Sintel, the scene folder
@@ -77,7 +79,8 @@ pub struct SourceConfig {
     /// `left`, `right` or `both` (FlyingThings3D).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera: Option<String>,
-    /// The simulator of `d_t`: `stereo` or `mono`.
+    /// The simulator of `d_t`, `stereo` or `mono`; or `sgm`, tcod's semi-global matcher on the
+    /// data set's stereo pairs (flyingthings3d, sintel), computed once into the run folder.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub estimator: Option<String>,
     /// A folder of precomputed estimated maps (see the module docs).
@@ -119,6 +122,10 @@ pub struct SourceConfig {
     /// `align = "sparse"`: half-width of a moving median of the fits over frames (0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub smooth: Option<usize>,
+    /// Where `estimator = "sgm"` keeps the matcher's maps (`RUN/sgm-cache`, set by the run, not
+    /// the recipe), so they are computed once and never written into the data set.
+    #[serde(skip)]
+    pub sgm_cache: Option<PathBuf>,
 }
 
 impl SourceConfig {
@@ -154,9 +161,26 @@ impl SourceConfig {
                 ));
             }
         }
-        if let Some(name) = &self.estimator {
-            EstimatedDepth::simulator(name, 0)
-                .map_err(|e| format!("{}: {e}", field("estimator")))?;
+        match self.estimator.as_deref() {
+            Some(SGM) => {
+                if !matches!(self.kind, SourceKind::Flyingthings3d | SourceKind::Sintel) {
+                    return Err(format!(
+                        "{}: \"sgm\" matches the stereo pairs of flyingthings3d or sintel; for native stereo sequences run `tcod stereo` and train on its output",
+                        field("estimator")
+                    ));
+                }
+                if self.camera.as_deref().is_some_and(|c| c != "left") {
+                    return Err(format!(
+                        "{}: \"sgm\" gives the left camera's depth: camera = \"left\"",
+                        field("estimator")
+                    ));
+                }
+            }
+            Some(name) => {
+                EstimatedDepth::simulator(name, 0)
+                    .map_err(|e| format!("{}: {e}", field("estimator")))?;
+            }
+            None => {}
         }
         if self.estimator.is_some() && self.estimated.is_some() {
             return Err(format!(
@@ -247,6 +271,9 @@ impl SourceConfig {
         let estimator = self.estimator.clone().or_else(|| {
             (self.kind == SourceKind::Blender && self.estimated.is_none()).then(|| "stereo".into())
         });
+        if estimator.as_deref() == Some(SGM) {
+            return self.matcher_depth(relative).map(EstimatedDepth::Folder);
+        }
         if let Some(estimator) = estimator {
             return EstimatedDepth::simulator(&estimator, derive_seed(self.seed, &[tag(name)]))
                 .map_err(SampleError::Config);
@@ -258,6 +285,91 @@ impl SourceConfig {
             )?)),
             None => Ok(EstimatedDepth::Own),
         }
+    }
+}
+
+/// The estimator name of tcod's semi-global matcher.
+const SGM: &str = "sgm";
+
+/// Disparities the matcher searches per data set (their nearest objects).
+const SGM_RANGE_FLYINGTHINGS: usize = 256;
+const SGM_RANGE_SINTEL: usize = 160;
+
+/// Marks a cache folder whose every map is written.
+const SGM_COMPLETE: &str = "complete";
+
+impl SourceConfig {
+    /// The matcher's disparity maps of the scene at `relative` (its layout under the data set
+    /// root), computed into the run's cache unless an earlier run left them complete.
+    fn matcher_depth(&self, relative: &Path) -> Result<EstimatedFolder, SampleError> {
+        use tcod_data::datasets::pairs::{flyingthings3d_pairs, sintel_pairs};
+        let cache = self.sgm_cache.as_ref().ok_or_else(|| {
+            SampleError::Config(
+                "estimator = \"sgm\" caches the matcher's maps in a run folder: use it with tcod train"
+                    .into(),
+            )
+        })?;
+        let pass = |default: Pass| {
+            self.pass
+                .as_deref()
+                .map_or(Ok(default), Pass::parse)
+                .map_err(SampleError::Config)
+        };
+        let (pairs, range) = match self.kind {
+            SourceKind::Flyingthings3d => {
+                // `relative` is SPLIT/L/NNNN/left: the scene without its camera.
+                let scene = relative
+                    .parent()
+                    .unwrap_or(relative)
+                    .to_string_lossy()
+                    .into_owned();
+                let focal = self.dataset_focal.unwrap_or(flyingthings3d::FOCAL_35MM);
+                (
+                    flyingthings3d_pairs(&self.root, &scene, pass(Pass::Clean)?, focal)?,
+                    SGM_RANGE_FLYINGTHINGS,
+                )
+            }
+            _ => (
+                sintel_pairs(&self.root, &relative.to_string_lossy(), pass(Pass::Final)?)?,
+                SGM_RANGE_SINTEL,
+            ),
+        };
+        let dir = cache.join(relative);
+        let encoding = DepthEncoding::Disparity {
+            baseline: pairs.baseline,
+            focal: pairs.focal,
+        };
+        if dir.join(SGM_COMPLETE).is_file() {
+            return Ok(EstimatedFolder::new(dir, encoding)?);
+        }
+        std::fs::create_dir_all(&dir).map_err(|e| tcod_data::DataError::io(&dir, e))?;
+        eprintln!(
+            "  stereo matcher: {} -> {}",
+            pairs.description,
+            dir.display()
+        );
+        let mut matcher = tcod_stereo::Matcher::new(tcod_stereo::Config::with_max_disparity(range));
+        for frame in &pairs.frames {
+            let left = tcod_data::formats::rgb::read_rgb8(&frame.left)?;
+            let right = tcod_data::formats::rgb::read_rgb8(&frame.right)?;
+            let disparity = matcher
+                .match_pair(&left, &right)
+                .map_err(|e| SampleError::Source {
+                    source_name: pairs.description.clone(),
+                    reason: format!(
+                        "{} and {}: {e}",
+                        frame.left.display(),
+                        frame.right.display()
+                    ),
+                })?;
+            tcod_data::formats::npy::write_npy(
+                dir.join(format!("{}.npy", frame.name)),
+                &disparity,
+            )?;
+        }
+        let marker = dir.join(SGM_COMPLETE);
+        std::fs::write(&marker, b"").map_err(|e| tcod_data::DataError::io(&marker, e))?;
+        Ok(EstimatedFolder::new(dir, encoding)?)
     }
 }
 
