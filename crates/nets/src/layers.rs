@@ -19,7 +19,7 @@ use crate::ops::{cpu_conv, gather};
 use crate::profile::{observe_module, observe_op, op_label, record, step};
 
 pub use crate::ops::batch_norm::BatchNorm;
-pub use crate::ops::conv::{reflect_conv, zero_pad_conv};
+pub use crate::ops::conv::{reflect_conv, reflect_pad1, zero_pad_conv};
 pub use crate::ops::norm::{GroupNorm, NormKind, NORM_EPSILON};
 
 /// Negative slope of the LeakyReLUs in the residual blocks.
@@ -82,14 +82,6 @@ pub fn leaky_relu_layer(x: Tensor<4>) -> Tensor<4> {
         observe_op("activation", &op_label("leaky relu", &x), &x, leaky);
     }
     leaky(x)
-}
-
-/// Reflection padding by one pixel on every side (PyTorch's `ReflectionPad2d(1)`), as
-/// [`gather::reflect_pad1`] builds it (a side of one pixel is repeated).
-pub fn reflect_pad1(x: Tensor<4>) -> Tensor<4> {
-    let label = op_label("reflect pad", &x);
-    observe_op("pad", &label, &x, gather::reflect_pad1);
-    record(&label, || gather::reflect_pad1(x))
 }
 
 /// Two normalised `rconv`s: `rconv(i→m), N, ReLU, rconv(m→o), N, act`, the unit every U-Net

@@ -11,7 +11,7 @@
 //! | burn-flex, autodiff, otherwise | burn's `Conv2d::forward` | |
 //! | any other backend | burn's convolution without bias, the bias expanded explicitly | burn-wgpu's one-axis sum over N·H·W is wrong past 2¹⁸ values (the bias gradient) |
 //!
-//! The reflection of the last three paths is [`gather::reflect_pad1`](super::gather::reflect_pad1).
+//! The reflection of the last three paths is [`reflect_pad1`], by [`gather`]'s index selections.
 
 // The seam hands the caller's tensor back untouched on `Err`; boxing it would cost an
 // allocation per layer for nothing.
@@ -22,8 +22,8 @@ use burn::nn::PaddingConfig2d;
 use burn::tensor::{Device, Tensor};
 
 use super::{cpu_conv, matmul_conv};
-use crate::layers::reflect_pad1;
-use crate::profile::{observe_module, record};
+use super::gather;
+use crate::profile::{observe_module, observe_op, op_label, record};
 
 /// Runs an `rconv`: reflection padding by one pixel, then the unpadded 3×3 convolution.
 pub fn reflect_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
@@ -36,6 +36,14 @@ pub fn reflect_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
             record(&label, || training_conv(conv, padded))
         }
     }
+}
+
+/// Reflection padding by one pixel on every side (PyTorch's `ReflectionPad2d(1)`), as
+/// [`gather::reflect_pad1`] builds it (a side of one pixel is repeated), timed by the profiles.
+pub fn reflect_pad1(x: Tensor<4>) -> Tensor<4> {
+    let label = op_label("reflect pad", &x);
+    observe_op("pad", &label, &x, gather::reflect_pad1);
+    record(&label, || gather::reflect_pad1(x))
 }
 
 /// Runs a convolution with its own (zero) padding, e.g. a
