@@ -236,3 +236,93 @@ fn the_benchmark_prints_its_median_as_json() {
     let value: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
     assert!(value["ms"].as_f64().unwrap() > 0.0, "{stdout}");
 }
+
+#[test]
+fn convert_estimator_sgm_matches_sintels_stereo_layout() {
+    use tcod_data::formats::sintel::{write_cam, write_dpt};
+    use tcod_data::synth::generate::{plan_sequences, synthesize_frame, Preset, SynthOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("sintel");
+    let training = root.join("training");
+    let options = SynthOptions {
+        sequences: 1,
+        frames: 2,
+        width: 96,
+        height: 64,
+        seed: 2,
+        stereo: true,
+        ..SynthOptions::from_preset(Preset::Quickstart)
+    };
+    let plans = plan_sequences(&options);
+    for folder in ["final", "final_right", "depth", "camdata_left"] {
+        std::fs::create_dir_all(training.join(folder).join("alley_1")).unwrap();
+    }
+    for i in 0..2 {
+        let (left, right) = (
+            synthesize_frame(&plans[0], &options, i),
+            synthesize_frame(&plans[1], &options, i),
+        );
+        let name = format!("frame_{:04}", i + 1);
+        let at = |folder: &str, ext: &str| {
+            training
+                .join(folder)
+                .join("alley_1")
+                .join(format!("{name}.{ext}"))
+        };
+        write_rgb8(at("final", "png"), &left.render.rgb).unwrap();
+        write_rgb8(at("final_right", "png"), &right.render.rgb).unwrap();
+        write_dpt(at("depth", "dpt"), &left.render.depth).unwrap();
+        write_cam(
+            at("camdata_left", "cam"),
+            &plans[0].camera.intrinsics,
+            &left.render.pose,
+        )
+        .unwrap();
+    }
+    let out = dir.path().join("alley_1");
+    let output = tcod(&[
+        "convert",
+        "--from",
+        "sintel",
+        "--input",
+        path_str(&root),
+        "--scene",
+        "alley_1",
+        "--estimator",
+        "sgm",
+        "--out",
+        path_str(&out),
+    ]);
+    assert!(
+        matches!(output.status.code(), Some(0 | 3)),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(String::from_utf8_lossy(&output.stderr).contains("stereo matcher"));
+    // d_t is the matcher's depth: close to the ground truth, not equal to it.
+    for name in ["frame_0001", "frame_0002"] {
+        let depth = read_npy_f32(&out.join("depth").join(format!("{name}.npy")));
+        let truth = read_npy_f32(&out.join("gt").join(format!("{name}.npy")));
+        let mut errors: Vec<f32> = depth
+            .iter()
+            .zip(&truth)
+            .filter(|(&d, &t)| d > 0.0 && t > 0.0)
+            .map(|(&d, &t)| (d - t).abs() / t)
+            .collect();
+        assert!(
+            errors.len() > depth.len() / 2,
+            "{name}: {} valid",
+            errors.len()
+        );
+        errors.sort_by(f32::total_cmp);
+        assert!(
+            errors[errors.len() / 2] < 0.1,
+            "{name}: {}",
+            errors[errors.len() / 2]
+        );
+        assert_ne!(depth, truth);
+    }
+    // The data set itself is left as it was: no matcher output inside it.
+    let entries: Vec<_> = std::fs::read_dir(&training).unwrap().collect();
+    assert_eq!(entries.len(), 4);
+}
