@@ -142,7 +142,7 @@ const LAYOUTS: &str = "Layouts read:\n\
                   maps (translations rescaled by reprojection consistency) unless --no-scale-alignment.\n\n\
 Estimated depth d_t: --estimated DIR holds DIR/<frame name>.{exr,npy,pfm,dpt,png} of any estimator\n\
 (depth in metres; --inverse for inverse depth; --disparity --baseline B --focal F for disparity),\n\
-or --estimator stereo|mono simulates an estimate from the ground truth, or --estimator sgm runs \
+or --estimator stereo|mono simulates an estimate from the ground truth, or --estimator sgm runs\n\
 tcod's stereo matcher on the right images (FlyingThings3D, Sintel's stereo layout).\n\n\
 --align sparse: each frame's estimate gets the robust least-squares scale and shift in inverse depth that\n\
 fits the sparse points it observes (the COLMAP model's points3D tracks, or --points FILE in world\n\
