@@ -6,6 +6,7 @@
 pub mod align;
 pub mod epi;
 pub mod evaluate;
+pub mod frames;
 pub mod masks;
 pub mod optical_flow;
 pub mod source;

@@ -5,7 +5,7 @@
 //! `tcod infer` writes it. Every file is checked against the sequence's size, and a missing or
 //! ambiguous frame is an error naming the folder and the frame.
 
-use crate::evaluate::{EvalError, EvalFrame, FrameSource};
+use crate::frames::{EvalError, EvalFrame, FrameSource};
 use std::path::{Path, PathBuf};
 use tcod_data::formats::DepthFormat;
 use tcod_data::sequence::Sequence;

@@ -20,7 +20,7 @@
 //! scene), and it is relative (AbsRel) where OPW is in metres. Both compare the prediction with
 //! itself, never with the ground truth, which TAE uses only to fix its one alignment.
 
-use crate::evaluate::{EvalError, FrameSource};
+use crate::frames::{EvalError, FrameSource};
 use crate::masks::DepthLimits;
 use tcod_geometry::{is_valid_depth, DepthMap, Intrinsics, Pose};
 
