@@ -326,3 +326,46 @@ fn convert_estimator_sgm_matches_sintels_stereo_layout() {
     let entries: Vec<_> = std::fs::read_dir(&training).unwrap().collect();
     assert_eq!(entries.len(), 4);
 }
+
+#[test]
+fn two_folders_of_pairs_give_one_map_per_pair_and_a_missing_twin_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let (lefts, rights) = (dir.path().join("left"), dir.path().join("right"));
+    for (folder, shift) in [(&lefts, 0.0), (&rights, 5.0)] {
+        std::fs::create_dir_all(folder).unwrap();
+        for name in ["a", "b"] {
+            let image = Image::from_fn(64, 48, 3, |x, y, _| texture(x as f32 + shift, y));
+            write_rgb8(folder.join(format!("{name}.png")), &image).unwrap();
+        }
+    }
+    let out = dir.path().join("out");
+    run_ok(&[
+        "stereo",
+        "--left",
+        path_str(&lefts),
+        "--right",
+        path_str(&rights),
+        "--max-disparity",
+        "16",
+        "--out",
+        path_str(&out),
+    ]);
+    for name in ["a", "b"] {
+        let disparity = read_npy_f32(&out.join(format!("{name}.npy")));
+        let five = disparity.iter().filter(|&&d| (d - 5.0).abs() < 0.5).count();
+        assert!(five > disparity.len() / 2, "{name}: {five}");
+        assert!(out.join(format!("{name}.png")).is_file());
+    }
+    std::fs::remove_file(rights.join("b.png")).unwrap();
+    let output = tcod(&[
+        "stereo",
+        "--left",
+        path_str(&lefts),
+        "--right",
+        path_str(&rights),
+        "--out",
+        path_str(&dir.path().join("out2")),
+    ]);
+    assert_eq!(output.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("b.png"));
+}
