@@ -31,6 +31,7 @@
 //! estimated depth), so poses and depth share the depth maps' (metric) unit and `tcod check`
 //! passes.
 
+use super::colmap_binary::{read_file, Binary};
 use super::colmap_points::{check_tracks, find_points_file, read_points, ColmapPoint};
 use super::consistency::{best_translation_scale, leading_pairs, median_error, scale_translations};
 use super::estimated::{DepthEncoding, EstimatedFolder};
@@ -278,60 +279,6 @@ pub fn read_images_text(path: &Path) -> Result<Vec<ColmapImage>, DataError> {
         lines.next();
     }
     Ok(images)
-}
-
-/// Little-endian reader of the binary model files.
-pub(super) struct Binary<'a> {
-    pub(super) path: &'a Path,
-    pub(super) bytes: &'a [u8],
-    pub(super) at: usize,
-}
-
-impl<'a> Binary<'a> {
-    pub(super) fn take(&mut self, n: usize) -> Result<&'a [u8], DataError> {
-        let end = self
-            .at
-            .checked_add(n)
-            .filter(|&e| e <= self.bytes.len())
-            .ok_or_else(|| {
-                DataError::truncated(self.path, (self.at + n) as u64, self.bytes.len() as u64)
-            })?;
-        let slice = &self.bytes[self.at..end];
-        self.at = end;
-        Ok(slice)
-    }
-    pub(super) fn u32(&mut self) -> Result<u32, DataError> {
-        Ok(u32::from_le_bytes(
-            self.take(4)?.try_into().expect("4 bytes"),
-        ))
-    }
-    pub(super) fn u64(&mut self) -> Result<u64, DataError> {
-        Ok(u64::from_le_bytes(
-            self.take(8)?.try_into().expect("8 bytes"),
-        ))
-    }
-    pub(super) fn f64(&mut self) -> Result<f64, DataError> {
-        Ok(f64::from_le_bytes(
-            self.take(8)?.try_into().expect("8 bytes"),
-        ))
-    }
-    /// A count, bounded by what the remaining bytes could hold (`item` bytes each).
-    pub(super) fn count(&mut self, item: usize) -> Result<usize, DataError> {
-        let n = self.u64()?;
-        let remaining = (self.bytes.len() - self.at) as u64;
-        if n.saturating_mul(item as u64) > remaining {
-            return Err(DataError::truncated(
-                self.path,
-                self.at as u64 + n.saturating_mul(item as u64),
-                self.bytes.len() as u64,
-            ));
-        }
-        Ok(n as usize)
-    }
-}
-
-pub(super) fn read_file(path: &Path) -> Result<Vec<u8>, DataError> {
-    std::fs::read(path).map_err(|e| DataError::io(path, e))
 }
 
 /// `cameras.bin`: u64 count; per camera i32 id, i32 model id, u64 width, u64 height, f64 params.
@@ -589,7 +536,7 @@ impl Colmap {
         let points = match find_points_file(&model_dir) {
             Some(path) => {
                 let points = read_points(&path)?;
-                check_tracks(&path, &points, &model.images)?;
+                check_tracks(&path, &points, model.images.iter().map(|image| image.id))?;
                 Some(points)
             }
             None => None,

@@ -7,7 +7,7 @@
 //! position, 3 u8 colour, f64 error, u64 track length and per track element u32 image id and
 //! u32 point-2D index. Positions are world coordinates in the model's unit.
 
-use super::colmap::{read_file, Binary, ColmapImage};
+use super::colmap_binary::{read_file, Binary};
 use crate::error::DataError;
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
@@ -133,9 +133,9 @@ pub fn read_points_binary(path: &Path) -> Result<Vec<ColmapPoint>, DataError> {
 pub fn check_tracks(
     path: &Path,
     points: &[ColmapPoint],
-    images: &[ColmapImage],
+    image_ids: impl IntoIterator<Item = u32>,
 ) -> Result<(), DataError> {
-    let known: HashSet<u32> = images.iter().map(|i| i.id).collect();
+    let known: HashSet<u32> = image_ids.into_iter().collect();
     let mut broken: Vec<String> = Vec::new();
     let mut count = 0;
     for point in points {
@@ -225,16 +225,6 @@ mod tests {
         ]
     }
 
-    fn image(id: u32) -> ColmapImage {
-        ColmapImage {
-            id,
-            quaternion: [1.0, 0.0, 0.0, 0.0],
-            translation: [0.0; 3],
-            camera_id: 1,
-            name: format!("{id}.png"),
-        }
-    }
-
     #[test]
     fn text_and_binary_points_read_the_same() {
         let dir = tempfile::tempdir().unwrap();
@@ -268,8 +258,8 @@ mod tests {
     #[test]
     fn tracks_into_missing_images_are_named() {
         let path = Path::new("model/points3D.txt");
-        assert!(check_tracks(path, &points(), &[image(3), image(9)]).is_ok());
-        let error = check_tracks(path, &points(), &[image(3)])
+        assert!(check_tracks(path, &points(), [3, 9]).is_ok());
+        let error = check_tracks(path, &points(), [3])
             .unwrap_err()
             .to_string();
         assert!(

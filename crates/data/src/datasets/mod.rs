@@ -14,6 +14,7 @@
 //! [`crate::synth::estimator`].
 
 pub mod colmap;
+mod colmap_binary;
 pub mod colmap_points;
 pub mod consistency;
 pub mod estimated;
