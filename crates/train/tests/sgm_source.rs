@@ -136,6 +136,6 @@ fn sgm_is_refused_where_there_are_no_stereo_pairs() {
         "network = \"temporal\"\nstage = \"fine-tune\"\nlearning_rate = 1e-6\nbatch_size = 2\ncrop = [32, 48]\nepochs = 1\n\n[[data.sources]]\nkind = \"scannet\"\nroot = \"/nowhere\"\nestimator = \"sgm\"\n",
     )
     .unwrap();
-    let error = Recipe::load(&path).err().expect("refused");
+    let error = Recipe::load(&path).expect_err("refused");
     assert!(error.to_string().contains("estimator"), "{error}");
 }
