@@ -35,7 +35,9 @@ use super::colmap_binary::{read_file, Binary};
 use super::colmap_points::{check_tracks, find_points_file, read_points, ColmapPoint};
 use super::consistency::{best_translation_scale, leading_pairs, median_error, scale_translations};
 use super::estimated::{DepthEncoding, EstimatedFolder};
-use super::{check_size, require_dir, DatasetFrame, DatasetSequence, DatasetSummary};
+use super::{
+    check_size, require_dir, DatasetFrame, DatasetReader, DatasetSummary, FrameRecord, ReaderHeader,
+};
 use crate::error::DataError;
 use crate::formats::colmap_array::read_colmap_array;
 use crate::formats::rgb::{image_dimensions, read_rgb8};
@@ -469,8 +471,9 @@ impl Default for ColmapOptions {
     }
 }
 
+/// One registered image: its files, name and pose.
 #[derive(Clone, Debug)]
-struct Frame {
+pub struct Frame {
     name: String,
     /// The image's file name in the model (names a dense workspace's maps).
     image_name: String,
@@ -480,18 +483,24 @@ struct Frame {
     pose: Pose,
 }
 
+impl FrameRecord for Frame {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn pose(&self) -> Pose {
+        self.pose
+    }
+}
+
 /// An opened COLMAP scene.
 #[derive(Clone, Debug)]
 pub struct Colmap {
-    frames: Vec<Frame>,
-    size: (usize, usize),
-    intrinsics: Intrinsics,
+    header: ReaderHeader<Frame>,
     depth: ColmapDepth,
     gt: Option<EstimatedFolder>,
     scale: f64,
     /// The model's sparse points, when it has a points file.
     points: Option<Vec<ColmapPoint>>,
-    summary: DatasetSummary,
 }
 
 impl Colmap {
@@ -669,32 +678,37 @@ impl Colmap {
             }
         }
         let mut reader = Self {
-            frames,
-            size,
-            intrinsics,
+            header: ReaderHeader {
+                summary: DatasetSummary::default(),
+                size,
+                intrinsics,
+                frames,
+            },
             depth,
             gt,
             scale: 1.0,
             points,
-            summary: DatasetSummary::default(),
         };
         if let Some(points) = &reader.points {
             summary
                 .notes
                 .push(format!("{} sparse points with tracks", points.len()));
         }
-        if options.align_scale && reader.frames.len() >= 2 {
-            let used = reader.frames.len().min(SCALE_FRAMES);
+        if options.align_scale && reader.header.frames.len() >= 2 {
+            let used = reader.header.frames.len().min(SCALE_FRAMES);
             let maps = (0..used)
                 .map(|i| {
-                    let frame = &reader.frames[i];
+                    let frame = &reader.header.frames[i];
                     match &reader.gt {
                         Some(gt) => gt.read(&frame.name, size),
                         None => reader.depth.read(frame, size),
                     }
                 })
                 .collect::<Result<Vec<_>, _>>()?;
-            let poses: Vec<Pose> = reader.frames[..used].iter().map(|f| f.pose).collect();
+            let poses: Vec<Pose> = reader.header.frames[..used]
+                .iter()
+                .map(|f| f.pose)
+                .collect();
             let pairs = leading_pairs(used);
             let before = median_error(&maps, &poses, &intrinsics, &pairs);
             match best_translation_scale(&maps, &poses, &intrinsics, &pairs) {
@@ -715,13 +729,18 @@ impl Colmap {
                 .push("scale alignment off: translations in the model's own unit".into());
         }
         let scaled = scale_translations(
-            &reader.frames.iter().map(|f| f.pose).collect::<Vec<_>>(),
+            &reader
+                .header
+                .frames
+                .iter()
+                .map(|f| f.pose)
+                .collect::<Vec<_>>(),
             reader.scale,
         );
-        for (frame, pose) in reader.frames.iter_mut().zip(scaled) {
+        for (frame, pose) in reader.header.frames.iter_mut().zip(scaled) {
             frame.pose = pose;
         }
-        reader.summary = summary;
+        reader.header.summary = summary;
         Ok(reader)
     }
 
@@ -736,12 +755,13 @@ impl Colmap {
     pub fn sparse_points(&self) -> Option<Vec<Vec<[f64; 3]>>> {
         let points = self.points.as_ref()?;
         let by_image: HashMap<u32, usize> = self
+            .header
             .frames
             .iter()
             .enumerate()
             .map(|(i, f)| (f.image_id, i))
             .collect();
-        let mut observed = vec![Vec::new(); self.frames.len()];
+        let mut observed = vec![Vec::new(); self.header.frames.len()];
         for point in points {
             let position = point.position.map(|v| v * self.scale);
             // A track may hold the same image twice (two features); count the point once.
@@ -758,44 +778,26 @@ impl Colmap {
     }
 }
 
-impl DatasetSequence for Colmap {
-    fn summary(&self) -> &DatasetSummary {
-        &self.summary
+impl DatasetReader for Colmap {
+    type Frame = Frame;
+
+    fn header(&self) -> &ReaderHeader<Frame> {
+        &self.header
     }
 
     fn observed_points(&self) -> Option<Vec<Vec<[f64; 3]>>> {
         self.sparse_points()
     }
 
-    fn frame_count(&self) -> usize {
-        self.frames.len()
-    }
-
-    fn size(&self) -> (usize, usize) {
-        self.size
-    }
-
-    fn intrinsics(&self) -> Intrinsics {
-        self.intrinsics
-    }
-
-    fn frame_name(&self, index: usize) -> &str {
-        &self.frames[index].name
-    }
-
-    fn pose(&self, index: usize) -> Pose {
-        self.frames[index].pose
-    }
-
     fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError> {
-        let frame = &self.frames[index];
+        let frame = &self.header.frames[index];
         Ok(DatasetFrame {
-            rgb: check_size(&frame.image, read_rgb8(&frame.image)?, self.size)?,
-            depth: Some(self.depth.read(frame, self.size)?),
+            rgb: check_size(&frame.image, read_rgb8(&frame.image)?, self.header.size)?,
+            depth: Some(self.depth.read(frame, self.header.size)?),
             gt: self
                 .gt
                 .as_ref()
-                .map(|g| g.read(&frame.name, self.size))
+                .map(|g| g.read(&frame.name, self.header.size))
                 .transpose()?,
             flow: None,
         })

@@ -259,9 +259,7 @@ mod tests {
     fn tracks_into_missing_images_are_named() {
         let path = Path::new("model/points3D.txt");
         assert!(check_tracks(path, &points(), [3, 9]).is_ok());
-        let error = check_tracks(path, &points(), [3])
-            .unwrap_err()
-            .to_string();
+        let error = check_tracks(path, &points(), [3]).unwrap_err().to_string();
         assert!(
             error.contains("points3D.txt") && error.contains("point 12 → image 9"),
             "{error}"

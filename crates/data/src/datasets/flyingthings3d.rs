@@ -19,7 +19,10 @@
 
 use super::consistency::{choose, leading_pairs, CLEAR_RATIO};
 use super::sintel::{Camera, Pass};
-use super::{check_size, missing_file, require_dir, DatasetFrame, DatasetSequence, DatasetSummary};
+use super::{
+    check_size, missing_file, require_dir, DatasetFrame, DatasetReader, DatasetSummary,
+    FrameRecord, ReaderHeader,
+};
 use crate::error::DataError;
 use crate::formats::pfm::read_pfm;
 use crate::formats::rgb::read_rgb8;
@@ -210,8 +213,9 @@ pub fn list_scenes(root: &Path, split: &str, pass: Pass) -> Result<Vec<String>, 
     Ok(scenes)
 }
 
+/// One frame of the scene: its files, name and pose.
 #[derive(Clone, Debug)]
-struct Frame {
+pub struct Frame {
     name: String,
     rgb: PathBuf,
     disparity: PathBuf,
@@ -219,15 +223,21 @@ struct Frame {
     pose: Pose,
 }
 
+impl FrameRecord for Frame {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn pose(&self) -> Pose {
+        self.pose
+    }
+}
+
 /// One opened FlyingThings3D scene and camera.
 #[derive(Clone, Debug)]
 pub struct FlyingThings3D {
-    frames: Vec<Frame>,
-    size: (usize, usize),
-    intrinsics: Intrinsics,
+    header: ReaderHeader<Frame>,
     focal: f64,
     convention: PoseConvention,
-    summary: DatasetSummary,
 }
 
 impl FlyingThings3D {
@@ -365,31 +375,35 @@ impl FlyingThings3D {
         let (cx, cy) = ((size.0 as f64 - 1.0) / 2.0, (size.1 as f64 - 1.0) / 2.0);
         let intrinsics = Intrinsics::new(options.focal, options.focal, cx, cy)
             .map_err(|e| DataError::invalid(root, e.to_string()))?;
+        let summary = DatasetSummary {
+            description: format!(
+                "FlyingThings3D {scene} ({} pass, {side} camera) in {}",
+                options.pass.name(),
+                root.display()
+            ),
+            width: size.0,
+            height: size.1,
+            has_gt: true,
+            has_depth: false,
+            has_flow: flow_complete && has_flow,
+            warnings,
+            ..DatasetSummary::default()
+        };
         let mut reader = Self {
-            frames,
-            size,
-            intrinsics,
+            header: ReaderHeader {
+                summary,
+                size,
+                intrinsics,
+                frames,
+            },
             focal: options.focal,
             convention: PoseConvention::CameraToWorldBlender,
-            summary: DatasetSummary {
-                description: format!(
-                    "FlyingThings3D {scene} ({} pass, {side} camera) in {}",
-                    options.pass.name(),
-                    root.display()
-                ),
-                width: size.0,
-                height: size.1,
-                has_gt: true,
-                has_depth: false,
-                has_flow: flow_complete && has_flow,
-                warnings,
-                ..DatasetSummary::default()
-            },
         };
-        reader.summary.frames = reader.frames.len();
+        reader.header.summary.frames = reader.header.frames.len();
         let convention = match options.convention {
             Some(c) => {
                 reader
+                    .header
                     .summary
                     .notes
                     .push(format!("poses read as {} (given)", c.describe()));
@@ -398,12 +412,12 @@ impl FlyingThings3D {
             None => reader.decide_convention(&camera_file, &matrices)?,
         };
         reader.convention = convention;
-        for (frame, m) in reader.frames.iter_mut().zip(&matrices) {
+        for (frame, m) in reader.header.frames.iter_mut().zip(&matrices) {
             frame.pose = convention.pose(*m).map_err(|e| {
                 DataError::invalid(&camera_file, format!("frame {}: {e}", frame.name))
             })?;
         }
-        reader.summary.notes.push(format!(
+        reader.header.summary.notes.push(format!(
             "depth = {} px × {BASELINE} / disparity; principal point ({cx}, {cy})",
             options.focal
         ));
@@ -416,7 +430,7 @@ impl FlyingThings3D {
     }
 
     fn depth_of(&self, index: usize) -> Result<DepthMap, DataError> {
-        let path = &self.frames[index].disparity;
+        let path = &self.header.frames[index].disparity;
         let disparity = read_pfm(path)?;
         if disparity.channels() != 1 {
             return Err(DataError::unsupported(
@@ -424,7 +438,7 @@ impl FlyingThings3D {
                 format!("disparity has one channel, got {}", disparity.channels()),
             ));
         }
-        let disparity = check_size(path, disparity, self.size)?;
+        let disparity = check_size(path, disparity, self.header.size)?;
         let fb = self.focal * BASELINE;
         Ok(disparity.map(|&d| {
             let z = (fb / d as f64) as f32;
@@ -441,9 +455,9 @@ impl FlyingThings3D {
         camera_file: &Path,
         matrices: &[Matrix4<f64>],
     ) -> Result<PoseConvention, DataError> {
-        let used = self.frames.len().min(CONVENTION_FRAMES);
+        let used = self.header.frames.len().min(CONVENTION_FRAMES);
         if used < 2 {
-            self.summary.warnings.push(
+            self.header.summary.warnings.push(
                 "one frame only: the pose convention cannot be tested; camera-to-world in Blender axes assumed".into(),
             );
             return Ok(PoseConvention::CameraToWorldBlender);
@@ -468,8 +482,8 @@ impl FlyingThings3D {
             }
         }
         let pairs = leading_pairs(used);
-        let Some(choice) = choose(&candidates, &depths, &self.intrinsics, &pairs) else {
-            self.summary.warnings.push(
+        let Some(choice) = choose(&candidates, &depths, &self.header.intrinsics, &pairs) else {
+            self.header.summary.warnings.push(
                 "no pose convention reprojects the first frames' depth at all; camera-to-world in Blender axes assumed".into(),
             );
             return Ok(PoseConvention::CameraToWorldBlender);
@@ -486,13 +500,13 @@ impl FlyingThings3D {
             })
             .collect();
         let best = choice.scores[choice.best].0;
-        self.summary.notes.push(format!(
+        self.header.summary.notes.push(format!(
             "poses read as {} (median reprojection error of the first {used} frames' depth: {})",
             best.describe(),
             scores.join("; ")
         ));
         if !choice.clear {
-            self.summary.warnings.push(format!(
+            self.header.summary.warnings.push(format!(
                 "no pose convention is clearly best (the runner-up is within {CLEAR_RATIO}x of the best); the camera may barely move in the first frames"
             ));
         }
@@ -500,50 +514,35 @@ impl FlyingThings3D {
     }
 }
 
-impl DatasetSequence for FlyingThings3D {
-    fn summary(&self) -> &DatasetSummary {
-        &self.summary
-    }
+impl DatasetReader for FlyingThings3D {
+    type Frame = Frame;
 
-    fn frame_count(&self) -> usize {
-        self.frames.len()
-    }
-
-    fn size(&self) -> (usize, usize) {
-        self.size
-    }
-
-    fn intrinsics(&self) -> Intrinsics {
-        self.intrinsics
-    }
-
-    fn frame_name(&self, index: usize) -> &str {
-        &self.frames[index].name
-    }
-
-    fn pose(&self, index: usize) -> Pose {
-        self.frames[index].pose
+    fn header(&self) -> &ReaderHeader<Frame> {
+        &self.header
     }
 
     fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError> {
-        let frame = &self.frames[index];
+        let frame = &self.header.frames[index];
         let flow = match &frame.flow {
             Some(path) => {
-                let raw = check_size(path, read_pfm(path)?, self.size)?;
+                let raw = check_size(path, read_pfm(path)?, self.header.size)?;
                 if raw.channels() < 2 {
                     return Err(DataError::unsupported(
                         path,
                         "flow needs at least 2 channels",
                     ));
                 }
-                Some(Image::from_fn(self.size.0, self.size.1, 2, |x, y, c| {
-                    raw.get(x, y, c)
-                }))
+                Some(Image::from_fn(
+                    self.header.size.0,
+                    self.header.size.1,
+                    2,
+                    |x, y, c| raw.get(x, y, c),
+                ))
             }
             None => None,
         };
         Ok(DatasetFrame {
-            rgb: check_size(&frame.rgb, read_rgb8(&frame.rgb)?, self.size)?,
+            rgb: check_size(&frame.rgb, read_rgb8(&frame.rgb)?, self.header.size)?,
             gt: Some(self.depth_of(index)?),
             depth: None,
             flow,

@@ -87,6 +87,69 @@ impl std::fmt::Display for DatasetSummary {
     }
 }
 
+/// The frame records of a [`DatasetReader`]: whatever paths each holds, a name and a pose.
+pub trait FrameRecord: Send + Sync {
+    /// The frame's name: the data set's own file stem, safe as a native frame name.
+    fn name(&self) -> &str;
+    /// World-to-camera, OpenCV axes, metres.
+    fn pose(&self) -> Pose;
+}
+
+/// What every reader knows once it has opened a sequence, before reading any frame.
+#[derive(Clone, Debug)]
+pub struct ReaderHeader<F> {
+    /// What the reader found.
+    pub summary: DatasetSummary,
+    /// `(width, height)` of every frame.
+    pub size: (usize, usize),
+    /// The camera of every frame.
+    pub intrinsics: Intrinsics,
+    /// The frames, in order.
+    pub frames: Vec<F>,
+}
+
+/// A data set reader in the readers' shared shape: a [`ReaderHeader`] and a way to load a frame.
+/// Every one is a [`DatasetSequence`], its accessors read from the header.
+pub trait DatasetReader: Send + Sync {
+    /// The reader's record of one frame.
+    type Frame: FrameRecord;
+    /// The reader's header.
+    fn header(&self) -> &ReaderHeader<Self::Frame>;
+    /// Loads frame `index`; errors name the file.
+    fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError>;
+    /// See [`DatasetSequence::observed_points`].
+    fn observed_points(&self) -> Option<Vec<Vec<[f64; 3]>>> {
+        None
+    }
+}
+
+impl<R: DatasetReader> DatasetSequence for R {
+    fn summary(&self) -> &DatasetSummary {
+        &self.header().summary
+    }
+    fn frame_count(&self) -> usize {
+        self.header().frames.len()
+    }
+    fn size(&self) -> (usize, usize) {
+        self.header().size
+    }
+    fn intrinsics(&self) -> Intrinsics {
+        self.header().intrinsics
+    }
+    fn frame_name(&self, index: usize) -> &str {
+        self.header().frames[index].name()
+    }
+    fn pose(&self, index: usize) -> Pose {
+        self.header().frames[index].pose()
+    }
+    fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError> {
+        DatasetReader::read_frame(self, index)
+    }
+    fn observed_points(&self) -> Option<Vec<Vec<[f64; 3]>>> {
+        DatasetReader::observed_points(self)
+    }
+}
+
 /// A sequence of a data set, read lazily frame by frame.
 pub trait DatasetSequence: Send + Sync {
     /// What the reader found.

@@ -14,7 +14,10 @@
 
 use super::resample::{resize_depth_nearest, resize_rgb8};
 use super::text::matrix4;
-use super::{check_size, missing_file, require_dir, DatasetFrame, DatasetSequence, DatasetSummary};
+use super::{
+    check_size, missing_file, require_dir, DatasetFrame, DatasetReader, DatasetSummary,
+    FrameRecord, ReaderHeader,
+};
 use crate::error::DataError;
 use crate::formats::png16::read_png16_depth;
 use crate::formats::rgb::{image_dimensions, read_rgb8};
@@ -30,22 +33,28 @@ pub struct ScanNetOptions {
 
 /// One usable frame.
 #[derive(Clone, Debug)]
-struct Frame {
+pub struct Frame {
     name: String,
     color: PathBuf,
     depth: PathBuf,
     pose: Pose,
 }
 
+impl FrameRecord for Frame {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn pose(&self) -> Pose {
+        self.pose
+    }
+}
+
 /// An opened ScanNet export.
 #[derive(Clone, Debug)]
 pub struct ScanNet {
-    frames: Vec<Frame>,
+    header: ReaderHeader<Frame>,
     depth_size: (usize, usize),
     color_size: (usize, usize),
-    size: (usize, usize),
-    intrinsics: Intrinsics,
-    summary: DatasetSummary,
 }
 
 impl ScanNet {
@@ -170,52 +179,36 @@ impl ScanNet {
             warnings,
         };
         Ok(Self {
-            frames,
+            header: ReaderHeader {
+                summary,
+                size,
+                intrinsics,
+                frames,
+            },
             depth_size,
             color_size,
-            size,
-            intrinsics,
-            summary,
         })
     }
 }
 
-impl DatasetSequence for ScanNet {
-    fn summary(&self) -> &DatasetSummary {
-        &self.summary
-    }
+impl DatasetReader for ScanNet {
+    type Frame = Frame;
 
-    fn frame_count(&self) -> usize {
-        self.frames.len()
-    }
-
-    fn size(&self) -> (usize, usize) {
-        self.size
-    }
-
-    fn intrinsics(&self) -> Intrinsics {
-        self.intrinsics
-    }
-
-    fn frame_name(&self, index: usize) -> &str {
-        &self.frames[index].name
-    }
-
-    fn pose(&self, index: usize) -> Pose {
-        self.frames[index].pose
+    fn header(&self) -> &ReaderHeader<Frame> {
+        &self.header
     }
 
     fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError> {
-        let frame = &self.frames[index];
+        let frame = &self.header.frames[index];
         let color = check_size(&frame.color, read_rgb8(&frame.color)?, self.color_size)?;
         let depth = check_size(
             &frame.depth,
             read_png16_depth(&frame.depth)?,
             self.depth_size,
         )?;
-        let depth = resize_depth_nearest(&depth, self.size.0, self.size.1);
+        let depth = resize_depth_nearest(&depth, self.header.size.0, self.header.size.1);
         Ok(DatasetFrame {
-            rgb: resize_rgb8(&color, self.size.0, self.size.1),
+            rgb: resize_rgb8(&color, self.header.size.0, self.header.size.1),
             gt: Some(depth.clone()),
             depth: Some(depth),
             flow: None,

@@ -10,7 +10,10 @@
 //! camera has depth and camera files in this set; the right camera is refused. A scene whose
 //! intrinsics change between frames is refused too (a native sequence has one camera).
 
-use super::{check_size, missing_file, require_dir, DatasetFrame, DatasetSequence, DatasetSummary};
+use super::{
+    check_size, missing_file, require_dir, DatasetFrame, DatasetReader, DatasetSummary,
+    FrameRecord, ReaderHeader,
+};
 use crate::error::DataError;
 use crate::formats::flo::read_flo;
 use crate::formats::rgb::{image_dimensions, read_rgb8};
@@ -71,8 +74,9 @@ impl Camera {
 /// How intrinsics of two frames may differ and still count as one camera.
 const INTRINSICS_TOLERANCE: f64 = 1e-6;
 
+/// One frame of the scene: its files, name and pose.
 #[derive(Clone, Debug)]
-struct Frame {
+pub struct Frame {
     name: String,
     rgb: PathBuf,
     depth: PathBuf,
@@ -80,13 +84,19 @@ struct Frame {
     pose: Pose,
 }
 
+impl FrameRecord for Frame {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn pose(&self) -> Pose {
+        self.pose
+    }
+}
+
 /// One opened Sintel scene.
 #[derive(Clone, Debug)]
 pub struct Sintel {
-    frames: Vec<Frame>,
-    size: (usize, usize),
-    intrinsics: Intrinsics,
-    summary: DatasetSummary,
+    header: ReaderHeader<Frame>,
 }
 
 /// `ROOT/training`, or `ROOT` itself when it is the training folder.
@@ -227,52 +237,36 @@ impl Sintel {
             warnings,
         };
         Ok(Self {
-            frames,
-            size,
-            intrinsics: intrinsics.expect("at least one frame"),
-            summary,
+            header: ReaderHeader {
+                summary,
+                size,
+                intrinsics: intrinsics.expect("at least one frame"),
+                frames,
+            },
         })
     }
 }
 
-impl DatasetSequence for Sintel {
-    fn summary(&self) -> &DatasetSummary {
-        &self.summary
-    }
+impl DatasetReader for Sintel {
+    type Frame = Frame;
 
-    fn frame_count(&self) -> usize {
-        self.frames.len()
-    }
-
-    fn size(&self) -> (usize, usize) {
-        self.size
-    }
-
-    fn intrinsics(&self) -> Intrinsics {
-        self.intrinsics
-    }
-
-    fn frame_name(&self, index: usize) -> &str {
-        &self.frames[index].name
-    }
-
-    fn pose(&self, index: usize) -> Pose {
-        self.frames[index].pose
+    fn header(&self) -> &ReaderHeader<Frame> {
+        &self.header
     }
 
     fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError> {
-        let frame = &self.frames[index];
+        let frame = &self.header.frames[index];
         let flow = frame
             .flow
             .as_ref()
-            .map(|p| check_size(p, read_flo(p)?, self.size))
+            .map(|p| check_size(p, read_flo(p)?, self.header.size))
             .transpose()?;
         Ok(DatasetFrame {
-            rgb: check_size(&frame.rgb, read_rgb8(&frame.rgb)?, self.size)?,
+            rgb: check_size(&frame.rgb, read_rgb8(&frame.rgb)?, self.header.size)?,
             gt: Some(check_size(
                 &frame.depth,
                 read_dpt(&frame.depth)?,
-                self.size,
+                self.header.size,
             )?),
             depth: None,
             flow,

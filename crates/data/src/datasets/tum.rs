@@ -16,7 +16,10 @@
 //! keep their first line (counted in the summary). Frames are named by the colour file's stem.
 //! The depth is the sensor's: the ground truth, and unless told otherwise the estimate.
 
-use super::{check_size, missing_file, require_dir, DatasetFrame, DatasetSequence, DatasetSummary};
+use super::{
+    check_size, missing_file, require_dir, DatasetFrame, DatasetReader, DatasetSummary,
+    FrameRecord, ReaderHeader,
+};
 use crate::error::DataError;
 use crate::formats::png16::read_png16;
 use crate::formats::rgb::{image_dimensions, read_rgb8};
@@ -203,22 +206,29 @@ impl TumOptions {
     }
 }
 
+/// One associated frame: its files, name and pose.
 #[derive(Clone, Debug)]
-struct Frame {
+pub struct Frame {
     name: String,
     rgb: PathBuf,
     depth: PathBuf,
     pose: Pose,
 }
 
+impl FrameRecord for Frame {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn pose(&self) -> Pose {
+        self.pose
+    }
+}
+
 /// An opened TUM RGB-D folder (or image + depth folders with a trajectory).
 #[derive(Clone, Debug)]
 pub struct Tum {
-    frames: Vec<Frame>,
-    size: (usize, usize),
-    intrinsics: Intrinsics,
+    header: ReaderHeader<Frame>,
     depth_factor: f64,
-    summary: DatasetSummary,
 }
 
 impl Tum {
@@ -387,50 +397,34 @@ impl Tum {
             }
         }
         Ok(Self {
-            frames,
-            size,
-            intrinsics: options.intrinsics,
+            header: ReaderHeader {
+                summary,
+                size,
+                intrinsics: options.intrinsics,
+                frames,
+            },
             depth_factor: options.depth_factor,
-            summary,
         })
     }
 
     fn read_depth(&self, path: &Path) -> Result<DepthMap, DataError> {
-        let raw = check_size(path, read_png16(path)?, self.size)?;
+        let raw = check_size(path, read_png16(path)?, self.header.size)?;
         Ok(raw.map(|&v| (v as f64 / self.depth_factor) as f32))
     }
 }
 
-impl DatasetSequence for Tum {
-    fn summary(&self) -> &DatasetSummary {
-        &self.summary
-    }
+impl DatasetReader for Tum {
+    type Frame = Frame;
 
-    fn frame_count(&self) -> usize {
-        self.frames.len()
-    }
-
-    fn size(&self) -> (usize, usize) {
-        self.size
-    }
-
-    fn intrinsics(&self) -> Intrinsics {
-        self.intrinsics
-    }
-
-    fn frame_name(&self, index: usize) -> &str {
-        &self.frames[index].name
-    }
-
-    fn pose(&self, index: usize) -> Pose {
-        self.frames[index].pose
+    fn header(&self) -> &ReaderHeader<Frame> {
+        &self.header
     }
 
     fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError> {
-        let frame = &self.frames[index];
+        let frame = &self.header.frames[index];
         let depth = self.read_depth(&frame.depth)?;
         Ok(DatasetFrame {
-            rgb: check_size(&frame.rgb, read_rgb8(&frame.rgb)?, self.size)?,
+            rgb: check_size(&frame.rgb, read_rgb8(&frame.rgb)?, self.header.size)?,
             gt: Some(depth.clone()),
             depth: Some(depth),
             flow: None,
