@@ -73,6 +73,7 @@ pub struct CheckOptions {
     pub max_pairs: usize,
     /// Most points compared per pair (20 000).
     pub max_points_per_pair: usize,
+    /// How the later frame's depth is sampled (bilinear).
     pub interpolation: Interpolation,
     /// Median relative error above which the sequence gets a warning; `None`: 0.02 when the
     /// check runs on ground truth, 0.05 on the (noisier) input depth.
@@ -122,6 +123,7 @@ pub enum PoseHypothesis {
 }
 
 impl PoseHypothesis {
+    /// Every hypothesis, the stored reading first.
     pub const ALL: [PoseHypothesis; 4] = [
         PoseHypothesis::AsStored,
         PoseHypothesis::CameraToWorld,
@@ -162,38 +164,54 @@ impl PoseHypothesis {
 /// The median error of one reinterpretation of the poses.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct HypothesisResult {
+    /// The reading of the poses.
     pub hypothesis: PoseHypothesis,
+    /// Median relative error `|z − d| / d` under it; `None` when nothing could be compared.
     pub median_reprojection_error: Option<f64>,
+    /// How many points were compared under it.
     pub points_compared: usize,
 }
 
 /// One compared pair of frames.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct PairResult {
+    /// Index of the source frame.
     pub source: usize,
+    /// Index of the later frame its points are moved into.
     pub target: usize,
     /// Fraction of the source's static points that land in the target (stored poses).
     pub overlap: f64,
+    /// Median relative error of this pair (stored poses); `None` when nothing was compared.
     pub median_reprojection_error: Option<f64>,
 }
 
 /// What `tcod check` reports.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct CheckReport {
+    /// Number of frames in the sequence.
     pub frames: usize,
+    /// Image width in pixels.
     pub width: usize,
+    /// Image height in pixels.
     pub height: usize,
     /// `"gt"` or `"depth"`: which depth was reprojected.
     pub depth_source: &'static str,
+    /// The format of `depth/` (`"exr"`, `"npy"` or `"png"`).
     pub depth_format: String,
+    /// Whether the sequence has `gt/`.
     pub has_gt: bool,
+    /// Whether the sequence has `flow/`.
     pub has_flow: bool,
+    /// Whether the sequence has `dynamic/`.
     pub has_dynamic: bool,
     /// Median relative error `|z − d| / d` with the stored poses; `None` when nothing could be
     /// compared (one frame, no overlap, no valid depth).
     pub median_reprojection_error: Option<f64>,
+    /// Number of frame pairs compared.
     pub pairs_used: usize,
+    /// Number of points compared with the stored poses, over all pairs.
     pub points_compared: usize,
+    /// Every compared pair.
     pub pairs: Vec<PairResult>,
     /// Every pose hypothesis, the stored one first.
     pub hypotheses: Vec<HypothesisResult>,

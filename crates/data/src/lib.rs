@@ -13,6 +13,8 @@
 //!
 //! Every fallible function returns [`DataError`], which names the file and the problem.
 
+#![warn(missing_docs)]
+
 pub mod check;
 pub mod datasets;
 pub mod error;

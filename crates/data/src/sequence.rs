@@ -38,25 +38,36 @@ use tcod_geometry::{DepthMap, Image, Intrinsics, Pose};
 pub const SEQUENCE_FORMAT: &str = "tcod-sequence/1";
 /// The metadata file inside a sequence folder.
 pub const SEQUENCE_FILE: &str = "sequence.json";
+/// The colour folder: `rgb/<name>.png`.
 pub const RGB_DIR: &str = "rgb";
+/// The input depth folder: `depth/<name>.EXT`.
 pub const DEPTH_DIR: &str = "depth";
+/// The optional ground-truth depth folder: `gt/<name>.EXT`.
 pub const GT_DIR: &str = "gt";
+/// The optional forward flow folder: `flow/<name>.flo`.
 pub const FLOW_DIR: &str = "flow";
+/// The optional moving-object mask folder: `dynamic/<name>.png`.
 pub const DYNAMIC_DIR: &str = "dynamic";
 
 /// The contents of `sequence.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SequenceMeta {
+    /// The format tag; [`SequenceMeta::validate`] accepts only [`SEQUENCE_FORMAT`].
     pub format: String,
+    /// Image width in pixels.
     pub width: usize,
+    /// Image height in pixels.
     pub height: usize,
+    /// Pinhole intrinsics in pixels, shared by every frame.
     pub intrinsics: Intrinsics,
+    /// The frames, in order.
     pub frames: Vec<FrameMeta>,
 }
 
 /// One frame of `sequence.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FrameMeta {
+    /// The frame's name, the stem of its files (see [`check_frame_name`]).
     pub name: String,
     /// The 4×4 world-to-camera matrix, row-major, OpenCV axes.
     pub world_to_camera: [f64; 16],
@@ -216,22 +227,27 @@ impl Sequence {
         })
     }
 
+    /// The sequence folder.
     pub fn dir(&self) -> &Path {
         &self.dir
     }
 
+    /// The contents of `sequence.json`.
     pub fn meta(&self) -> &SequenceMeta {
         &self.meta
     }
 
+    /// Number of frames.
     pub fn frame_count(&self) -> usize {
         self.meta.frames.len()
     }
 
+    /// Image width in pixels.
     pub fn width(&self) -> usize {
         self.meta.width
     }
 
+    /// Image height in pixels.
     pub fn height(&self) -> usize {
         self.meta.height
     }
@@ -241,10 +257,12 @@ impl Sequence {
         (self.meta.width, self.meta.height)
     }
 
+    /// Pinhole intrinsics in pixels, shared by every frame.
     pub fn intrinsics(&self) -> &Intrinsics {
         &self.meta.intrinsics
     }
 
+    /// The name of frame `i`, the stem of its files.
     pub fn frame_name(&self, i: usize) -> &str {
         &self.meta.frames[i].name
     }
@@ -254,6 +272,7 @@ impl Sequence {
         &self.poses[i]
     }
 
+    /// The world-to-camera pose of every frame, in order.
     pub fn poses(&self) -> &[Pose] {
         &self.poses
     }
@@ -273,14 +292,17 @@ impl Sequence {
         self.has_depth
     }
 
+    /// Whether the sequence has ground-truth depth (`gt/`).
     pub fn has_gt(&self) -> bool {
         self.gt_format.is_some()
     }
 
+    /// Whether the sequence has forward flow (`flow/`).
     pub fn has_flow(&self) -> bool {
         self.has_flow
     }
 
+    /// Whether the sequence has moving-object masks (`dynamic/`).
     pub fn has_dynamic(&self) -> bool {
         self.has_dynamic
     }
@@ -291,23 +313,28 @@ impl Sequence {
             .join(format!("{}.{extension}", self.frame_name(i)))
     }
 
+    /// `rgb/<name>.png` of frame `i`.
     pub fn rgb_path(&self, i: usize) -> PathBuf {
         self.file(RGB_DIR, i, "png")
     }
 
+    /// `depth/<name>.EXT` of frame `i`.
     pub fn depth_path(&self, i: usize) -> PathBuf {
         self.file(DEPTH_DIR, i, self.depth_format.extension())
     }
 
+    /// `gt/<name>.EXT` of frame `i`, or `None` without `gt/`.
     pub fn gt_path(&self, i: usize) -> Option<PathBuf> {
         self.gt_format
             .map(|format| self.file(GT_DIR, i, format.extension()))
     }
 
+    /// `flow/<name>.flo` of frame `i`, or `None` without `flow/` (the last frame's may not exist).
     pub fn flow_path(&self, i: usize) -> Option<PathBuf> {
         self.has_flow.then(|| self.file(FLOW_DIR, i, "flo"))
     }
 
+    /// `dynamic/<name>.png` of frame `i`, or `None` without `dynamic/`.
     pub fn dynamic_path(&self, i: usize) -> Option<PathBuf> {
         self.has_dynamic.then(|| self.file(DYNAMIC_DIR, i, "png"))
     }
@@ -540,10 +567,12 @@ impl SequenceWriter {
         })
     }
 
+    /// The sequence folder.
     pub fn dir(&self) -> &Path {
         &self.dir
     }
 
+    /// Number of frames written so far.
     pub fn frame_count(&self) -> usize {
         self.frames.len()
     }

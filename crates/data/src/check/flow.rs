@@ -41,7 +41,9 @@ impl Default for FlowCheckOptions {
 /// What the flow comparison found.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct FlowReport {
+    /// Number of frames whose flow was compared.
     pub frames_compared: usize,
+    /// Number of pixels compared, over all frames.
     pub pixels_compared: usize,
     /// Median endpoint error between the stored and the rigid flow, pixels.
     pub median_endpoint_error: Option<f64>,

@@ -25,6 +25,7 @@ pub enum CameraHypothesis {
 }
 
 impl CameraHypothesis {
+    /// Every hypothesis.
     pub const ALL: [CameraHypothesis; 4] = [
         Self::DepthInMillimetres,
         Self::DepthInCentimetres,
@@ -89,8 +90,11 @@ impl CameraHypothesis {
 /// The median error of one camera reinterpretation.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct CameraHypothesisResult {
+    /// The reinterpretation.
     pub hypothesis: CameraHypothesis,
+    /// Median relative error `|z − d| / d` under it; `None` when nothing could be compared.
     pub median_reprojection_error: Option<f64>,
+    /// How many points were compared under it.
     pub points_compared: usize,
 }
 

@@ -55,28 +55,39 @@ const NO_DISTORTION: f64 = 1e-12;
 /// A camera of `cameras.txt`/`.bin`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ColmapCamera {
+    /// `CAMERA_ID`.
     pub id: u32,
+    /// `MODEL`, e.g. `PINHOLE`.
     pub model: String,
+    /// Image width in pixels.
     pub width: usize,
+    /// Image height in pixels.
     pub height: usize,
+    /// `PARAMS[]`, in the model's order (COLMAP's pixel convention).
     pub params: Vec<f64>,
 }
 
 /// An image of `images.txt`/`.bin`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ColmapImage {
+    /// `IMAGE_ID`.
     pub id: u32,
     /// `QW QX QY QZ`.
     pub quaternion: [f64; 4],
+    /// `TX TY TZ`, world-to-camera, the model's unit.
     pub translation: [f64; 3],
+    /// `CAMERA_ID` of the image's camera.
     pub camera_id: u32,
+    /// `NAME`, the image's file name relative to the images folder.
     pub name: String,
 }
 
 /// A parsed sparse model.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ColmapModel {
+    /// The cameras, by id.
     pub cameras: BTreeMap<u32, ColmapCamera>,
+    /// The images, in the file's order.
     pub images: Vec<ColmapImage>,
 }
 
@@ -504,6 +515,7 @@ pub struct Colmap {
 }
 
 impl Colmap {
+    /// Opens a COLMAP scene or dense workspace folder, laid out as the module docs say.
     pub fn open(scene: impl AsRef<Path>, options: ColmapOptions) -> Result<Self, DataError> {
         let scene = scene.as_ref();
         require_dir(scene, "COLMAP scene")?;

@@ -15,9 +15,11 @@ use std::path::{Path, PathBuf};
 /// A point of `points3D.{txt,bin}`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ColmapPoint {
+    /// `POINT3D_ID`.
     pub id: u64,
     /// World position, the model's unit.
     pub position: [f64; 3],
+    /// `R G B`.
     pub colour: [u8; 3],
     /// Mean reprojection error, pixels.
     pub error: f64,

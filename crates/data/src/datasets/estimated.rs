@@ -25,7 +25,12 @@ pub enum DepthEncoding {
     /// 1 / z-depth, in 1/metres.
     Inverse,
     /// Stereo disparity in pixels: `z = focal · baseline / disparity`.
-    Disparity { baseline: f64, focal: f64 },
+    Disparity {
+        /// The stereo baseline, metres.
+        baseline: f64,
+        /// The focal length, pixels.
+        focal: f64,
+    },
 }
 
 impl DepthEncoding {
@@ -67,11 +72,15 @@ pub const ESTIMATED_EXTENSIONS: [&str; 5] = ["exr", "npy", "pfm", "dpt", "png"];
 /// A folder of precomputed estimated maps, matched by frame name.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EstimatedFolder {
+    /// The folder of `<frame name>.EXT` maps.
     pub dir: PathBuf,
+    /// What the maps' values mean.
     pub encoding: DepthEncoding,
 }
 
 impl EstimatedFolder {
+    /// The folder `dir` of maps in `encoding`; fails unless `dir` is a folder and the
+    /// encoding's numbers are valid.
     pub fn new(dir: impl Into<PathBuf>, encoding: DepthEncoding) -> Result<Self, DataError> {
         let dir = dir.into();
         super::require_dir(&dir, "estimated-depth")?;
@@ -161,10 +170,13 @@ fn read_float_map(path: &Path, encoding: DepthEncoding) -> Result<DepthMap, Data
 pub enum EstimatedDepth {
     /// The data set's own estimate (ScanNet's sensor, a native `depth/`).
     Own,
+    /// Precomputed maps in a folder, matched by frame name.
     Folder(EstimatedFolder),
     /// The simulator applied to the ground truth; `seed` is mixed with the frame index.
     Simulated {
+        /// The simulated estimator.
         estimator: Estimator,
+        /// The sequence's seed.
         seed: u64,
     },
 }
@@ -177,6 +189,7 @@ impl EstimatedDepth {
             .ok_or_else(|| format!("unknown estimator {name:?}: choose stereo or mono"))
     }
 
+    /// Where the depth comes from, in words, for the summary.
     pub fn describe(&self) -> String {
         match self {
             Self::Own => "the data set's own depth".into(),

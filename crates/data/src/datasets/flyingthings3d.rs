@@ -47,13 +47,18 @@ const CONVENTION_FRAMES: usize = 4;
 /// How the 4×4 matrices of `camera_data.txt` are meant.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PoseConvention {
+    /// Camera-to-world, Blender camera axes (y up, z backward): Blender's `matrix_world`.
     CameraToWorldBlender,
+    /// World-to-camera, Blender camera axes (y up, z backward).
     WorldToCameraBlender,
+    /// Camera-to-world, OpenCV camera axes.
     CameraToWorldOpenCv,
+    /// World-to-camera, OpenCV camera axes (tcod's own).
     WorldToCameraOpenCv,
 }
 
 impl PoseConvention {
+    /// Every convention, in the order they are scored.
     pub const ALL: [PoseConvention; 4] = [
         Self::CameraToWorldBlender,
         Self::WorldToCameraBlender,
@@ -61,6 +66,7 @@ impl PoseConvention {
         Self::WorldToCameraOpenCv,
     ];
 
+    /// The convention in words, for the summary.
     pub fn describe(self) -> &'static str {
         match self {
             Self::CameraToWorldBlender => "camera-to-world, Blender axes",
@@ -84,7 +90,9 @@ impl PoseConvention {
 /// How a FlyingThings3D scene is read.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FlyingThingsOptions {
+    /// The render pass: `frames_cleanpass` or `frames_finalpass`.
     pub pass: Pass,
+    /// The camera whose frames, disparity and flow are read.
     pub camera: Camera,
     /// Focal length in pixels (1050; 450 for the 15 mm subset of Driving).
     pub focal: f64,

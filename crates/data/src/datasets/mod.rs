@@ -51,11 +51,17 @@ pub struct DatasetFrame {
 pub struct DatasetSummary {
     /// The data set and scene, e.g. `FlyingThings3D TRAIN/A/0000 (clean, left)`.
     pub description: String,
+    /// Number of frames.
     pub frames: usize,
+    /// Image width in pixels.
     pub width: usize,
+    /// Image height in pixels.
     pub height: usize,
+    /// Whether the frames have ground-truth depth.
     pub has_gt: bool,
+    /// Whether the data set has its own estimated depth (ScanNet's sensor, a native `depth/`).
     pub has_depth: bool,
+    /// Whether the frames have forward flow.
     pub has_flow: bool,
     /// Decisions the reader took (pose convention found, resizing, scale alignment).
     pub notes: Vec<String>,
@@ -154,9 +160,11 @@ impl<R: DatasetReader> DatasetSequence for R {
 pub trait DatasetSequence: Send + Sync {
     /// What the reader found.
     fn summary(&self) -> &DatasetSummary;
+    /// Number of frames.
     fn frame_count(&self) -> usize;
     /// `(width, height)` of every frame.
     fn size(&self) -> (usize, usize);
+    /// The pinhole camera of every frame, in pixels.
     fn intrinsics(&self) -> Intrinsics;
     /// The frame's name: the data set's own file stem, safe as a native frame name.
     fn frame_name(&self, index: usize) -> &str;
@@ -165,6 +173,7 @@ pub trait DatasetSequence: Send + Sync {
     /// Loads frame `index`; errors name the file.
     fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError>;
 
+    /// Whether the frames have ground-truth depth ([`DatasetSummary::has_gt`]).
     fn has_gt(&self) -> bool {
         self.summary().has_gt
     }

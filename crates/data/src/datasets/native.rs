@@ -95,6 +95,7 @@ impl NativeFolder {
         })
     }
 
+    /// The sequence folder.
     pub fn dir(&self) -> &Path {
         &self.dir
     }

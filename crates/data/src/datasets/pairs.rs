@@ -29,14 +29,18 @@ pub const SINTEL_BASELINE: f64 = 0.1;
 /// One frame's two images.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StereoFrame {
+    /// The frame's name, as the data set's own reader gives it.
     pub name: String,
+    /// The left image file.
     pub left: PathBuf,
+    /// The right image file, rectified with the left.
     pub right: PathBuf,
 }
 
 /// The pairs of one scene.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StereoPairs {
+    /// The frames, in order.
     pub frames: Vec<StereoFrame>,
     /// Horizontal focal length, pixels.
     pub focal: f64,

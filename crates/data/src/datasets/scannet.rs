@@ -58,6 +58,7 @@ pub struct ScanNet {
 }
 
 impl ScanNet {
+    /// Opens the export in `dir`; frames whose pose is not finite are skipped and named.
     pub fn open(dir: impl AsRef<Path>, options: ScanNetOptions) -> Result<Self, DataError> {
         let dir = dir.as_ref();
         require_dir(dir, "ScanNet scene")?;

@@ -24,12 +24,15 @@ use tcod_geometry::{Intrinsics, Pose};
 /// Rendering pass of the colour images (Sintel and FlyingThings3D).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Pass {
+    /// Without motion blur, defocus or atmospheric effects (`clean`).
     Clean,
+    /// With motion blur, defocus and atmospheric effects (`final`).
     #[default]
     Final,
 }
 
 impl Pass {
+    /// The pass of its name, `clean` or `final`.
     pub fn parse(name: &str) -> Result<Self, String> {
         match name {
             "clean" => Ok(Self::Clean),
@@ -38,6 +41,7 @@ impl Pass {
         }
     }
 
+    /// The pass's name, `clean` or `final` (its folder in Sintel).
     pub fn name(self) -> &'static str {
         match self {
             Self::Clean => "clean",
@@ -49,12 +53,15 @@ impl Pass {
 /// Left or right camera of a stereo data set.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Camera {
+    /// The left camera.
     #[default]
     Left,
+    /// The right camera.
     Right,
 }
 
 impl Camera {
+    /// The camera of its name, `left` or `right`.
     pub fn parse(name: &str) -> Result<Self, String> {
         match name {
             "left" => Ok(Self::Left),
@@ -63,6 +70,7 @@ impl Camera {
         }
     }
 
+    /// The camera's name, `left` or `right`.
     pub fn name(self) -> &'static str {
         match self {
             Self::Left => "left",
@@ -124,6 +132,7 @@ pub fn list_scenes(root: &Path, pass: Pass) -> Result<Vec<String>, DataError> {
 }
 
 impl Sintel {
+    /// Opens scene `scene` (e.g. `alley_1`) of the training set under `root`; left camera only.
     pub fn open(
         root: impl AsRef<Path>,
         scene: &str,

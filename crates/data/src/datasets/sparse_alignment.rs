@@ -41,6 +41,7 @@ pub enum BelowMinimum {
 pub struct SparseAlignOptions {
     /// Outlier rejection and the minimum number of points (and inliers) per frame.
     pub fit: RobustFitOptions,
+    /// What happens to a frame with too few points.
     pub below_minimum: BelowMinimum,
     /// Half-width, in fitted frames, of the moving median over time; 0 = per frame only.
     pub smoothing: usize,
@@ -122,6 +123,7 @@ impl SparsePoints {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum FrameStatus {
+    /// Scaled and shifted by its fit.
     Aligned,
     /// Too few points: the estimate kept as it is.
     Unscaled,
@@ -132,10 +134,13 @@ pub enum FrameStatus {
 /// One frame's fit.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FrameFit {
+    /// The frame's name.
     pub name: String,
+    /// What became of the frame.
     pub status: FrameStatus,
     /// Points in the image, in front of the camera, on a valid estimate.
     pub points: usize,
+    /// Of [`FrameFit::points`], those the robust fit kept.
     pub inliers: usize,
     /// `1/d' = scale/d + shift` as fitted for this frame (before smoothing).
     pub fitted: Option<ScaleShift>,
@@ -150,8 +155,11 @@ pub struct FrameFit {
 /// Every frame's fit, for the summary and `sparse_alignment.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SparseAlignmentReport {
+    /// The alignment method, `"sparse"`.
     pub method: String,
+    /// The options the alignment ran with.
     pub options: SparseAlignOptions,
+    /// Every frame of the data set, in order.
     pub frames: Vec<FrameFit>,
 }
 

@@ -36,7 +36,9 @@ pub const DEFAULT_TOLERANCE: f64 = 0.02;
 /// A list or trajectory sorted by time, with the repeated timestamps that were skipped.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Timed<T> {
+    /// `(timestamp in seconds, entry)`, by increasing time.
     pub entries: Vec<(f64, T)>,
+    /// How many lines with a repeated timestamp were skipped.
     pub duplicates: usize,
 }
 
@@ -186,6 +188,7 @@ pub fn write_trajectory(path: &Path, poses: &[(f64, Pose)]) -> Result<(), DataEr
 /// How a TUM folder is read.
 #[derive(Clone, Debug)]
 pub struct TumOptions {
+    /// The colour camera in pixels (the TUM layout does not store it).
     pub intrinsics: Intrinsics,
     /// The trajectory; default `DIR/groundtruth.txt`.
     pub poses: Option<PathBuf>,
@@ -196,6 +199,7 @@ pub struct TumOptions {
 }
 
 impl TumOptions {
+    /// The TUM defaults (factor 5000, tolerance 0.02 s, `groundtruth.txt`) with `intrinsics`.
     pub fn new(intrinsics: Intrinsics) -> Self {
         Self {
             intrinsics,
@@ -232,6 +236,7 @@ pub struct Tum {
 }
 
 impl Tum {
+    /// Opens the TUM RGB-D folder `dir` and associates its colour, depth and poses by timestamp.
     pub fn open(dir: impl AsRef<Path>, options: TumOptions) -> Result<Self, DataError> {
         let dir = dir.as_ref();
         require_dir(dir, "TUM RGB-D")?;

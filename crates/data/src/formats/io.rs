@@ -193,7 +193,9 @@ pub fn write_staged(path: &Path, bytes: &[u8]) -> Result<(), DataError> {
 /// Byte order of multi-byte values.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Endian {
+    /// Least significant byte first.
     Little,
+    /// Most significant byte first.
     Big,
 }
 

@@ -39,6 +39,7 @@ pub enum DepthFormat {
 }
 
 impl DepthFormat {
+    /// Every depth format.
     pub const ALL: [DepthFormat; 3] = [DepthFormat::Exr, DepthFormat::Npy, DepthFormat::Png16];
 
     /// The file extension, without the dot: `exr`, `npy` or `png`.

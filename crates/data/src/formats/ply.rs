@@ -31,8 +31,11 @@ use std::path::Path;
 /// One point of a cloud.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PlyPoint {
+    /// `x y z` (tcod writes world coordinates in metres).
     pub position: [f32; 3],
+    /// `red green blue`, 0–255.
     pub color: [u8; 3],
+    /// `confidence` (1 when the file has none).
     pub confidence: f32,
 }
 

@@ -92,7 +92,9 @@ impl Default for MonoModel {
 /// One of the two simulated estimators.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Estimator {
+    /// The stereo-like simulator (`stereo`).
     Stereo(StereoModel),
+    /// The monocular-like simulator (`mono`).
     Mono(MonoModel),
 }
 
@@ -106,6 +108,7 @@ impl Estimator {
         }
     }
 
+    /// The preset's name, `stereo` or `mono`.
     pub fn name(&self) -> &'static str {
         match self {
             Self::Stereo(_) => "stereo",
@@ -145,6 +148,7 @@ fn smooth_field(width: usize, height: usize, feature_pixels: f64, seed: u64) -> 
 }
 
 impl StereoModel {
+    /// The stereo-like estimate of `ground_truth` for `seed`; invalid stays invalid.
     pub fn simulate(&self, ground_truth: &DepthMap, seed: u64) -> DepthMap {
         let (width, height) = ground_truth.size();
         let mut rng = SynthRng::stream(seed, "stereo", 0);
@@ -223,6 +227,7 @@ fn upper_quantile(values: &[f64], fraction: f64) -> f64 {
 }
 
 impl MonoModel {
+    /// The monocular-like estimate of `ground_truth` for `seed`; invalid stays invalid.
     pub fn simulate(&self, ground_truth: &DepthMap, seed: u64) -> DepthMap {
         let (width, height) = ground_truth.size();
         let mut rng = SynthRng::stream(seed, "mono", 0);

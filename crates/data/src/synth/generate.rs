@@ -51,13 +51,18 @@ pub enum Preset {
 /// Sizes a preset stands for (explicit options override each).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct PresetDefaults {
+    /// Number of sequences.
     pub sequences: usize,
+    /// Frames per sequence.
     pub frames: usize,
+    /// Image width in pixels.
     pub width: usize,
+    /// Image height in pixels.
     pub height: usize,
 }
 
 impl Preset {
+    /// The preset of its name: `quickstart`, `train` or `eval`.
     pub fn from_name(name: &str) -> Option<Self> {
         match name {
             "quickstart" => Some(Self::Quickstart),
@@ -67,6 +72,7 @@ impl Preset {
         }
     }
 
+    /// The preset's name, `quickstart`, `train` or `eval`.
     pub fn name(self) -> &'static str {
         match self {
             Self::Quickstart => "quickstart",
@@ -75,6 +81,7 @@ impl Preset {
         }
     }
 
+    /// The sizes this preset stands for.
     pub fn defaults(self) -> PresetDefaults {
         let (sequences, frames, width, height) = match self {
             Self::Quickstart => (4, 24, 160, 128),
@@ -120,18 +127,27 @@ pub fn frame_name(index: usize) -> String {
 /// Everything that decides a generated data set.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SynthOptions {
+    /// The preset, which names the sequences and gives their seed space.
     pub preset: Preset,
+    /// Number of sequences.
     pub sequences: usize,
+    /// Frames per sequence.
     pub frames: usize,
+    /// Image width in pixels.
     pub width: usize,
+    /// Image height in pixels.
     pub height: usize,
+    /// The user's seed; with the preset it decides every scene.
     pub seed: u64,
+    /// The simulated estimator that makes `depth/`.
     pub estimator: Estimator,
     /// Also render the right camera of a stereo rig.
     pub stereo: bool,
     /// Encoding of `depth/` and `gt/`.
     pub depth_format: DepthFormat,
+    /// How frames are rendered.
     pub render: RenderSettings,
+    /// How random scenes are drawn.
     pub scene: SceneConfig,
 }
 
@@ -154,6 +170,7 @@ impl SynthOptions {
         }
     }
 
+    /// The pinhole camera of every sequence: centred, focal [`FOCAL_FACTOR`] × width.
     pub fn camera(&self) -> CameraModel {
         CameraModel::centred(self.width, self.height, FOCAL_FACTOR)
     }
@@ -162,9 +179,13 @@ impl SynthOptions {
 /// One camera of one sequence, ready to render.
 #[derive(Clone, Debug)]
 pub struct SequencePlan {
+    /// The sequence's folder name (see [`sequence_name`]).
     pub name: String,
+    /// The sequence's seed (see [`sequence_seed`]).
     pub seed: u64,
+    /// The scene it shows.
     pub scene: Scene,
+    /// The camera it is seen with.
     pub camera: CameraModel,
     /// 0 for the left camera, [`STEREO_BASELINE`] for the right one.
     pub baseline: f64,
@@ -201,7 +222,9 @@ pub fn plan_sequences(options: &SynthOptions) -> Vec<SequencePlan> {
 /// One rendered frame with its simulated estimate.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SynthFrame {
+    /// The frame's file stem (see [`frame_name`]).
     pub name: String,
+    /// The exact render: colour, depth, flow and motion mask.
     pub render: RenderedFrame,
     /// The simulated estimator's depth (what goes to `depth/`).
     pub estimate: DepthMap,

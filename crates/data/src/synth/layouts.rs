@@ -29,11 +29,13 @@ use tcod_geometry::{is_valid_depth, DepthMap, Pose};
 /// How the sparse model of a workspace is drawn.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SparseModelOptions {
+    /// Number of points drawn.
     pub points: usize,
     /// Relative standard deviation of each point's distance along its ray.
     pub noise: f64,
     /// Fraction of points moved far off the surface (wrong matches).
     pub outliers: f64,
+    /// The seed of the drawing.
     pub seed: u64,
 }
 

@@ -14,8 +14,11 @@ use tcod_geometry::{DepthMap, Image, Intrinsics, Pose};
 /// A pinhole camera of a given image size.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CameraModel {
+    /// Pinhole intrinsics in pixels.
     pub intrinsics: Intrinsics,
+    /// Image width in pixels.
     pub width: usize,
+    /// Image height in pixels.
     pub height: usize,
 }
 
@@ -46,6 +49,7 @@ impl CameraModel {
     }
 }
 
+/// How frames are rendered.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderSettings {
     /// The colour of a pixel averages `samples_per_axis²` rays (stratified and jittered).
@@ -68,6 +72,7 @@ impl Default for RenderSettings {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[repr(u8)]
 pub enum FlowStatus {
+    /// The moved point is seen in frame t+1: the flow is exact.
     Visible = 0,
     /// The moved point is hidden behind another surface in frame t+1.
     Occluded = 1,
@@ -78,6 +83,7 @@ pub enum FlowStatus {
 /// Forward flow t→t+1 in pixels (two channels, x then y) and its per-pixel status.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Flow {
+    /// Flow `(dx, dy)` in pixels, two channels.
     pub vectors: Image<f32>,
     /// [`FlowStatus`] as `u8`.
     pub status: Image<u8>,
@@ -86,6 +92,7 @@ pub struct Flow {
 /// Everything rendered for one frame of one camera.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderedFrame {
+    /// The camera's world-to-camera pose at this frame.
     pub pose: Pose,
     /// 8-bit RGB, three channels.
     pub rgb: Image<u8>,

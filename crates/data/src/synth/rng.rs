@@ -34,6 +34,7 @@ pub fn tag(name: &str) -> u64 {
 pub struct SynthRng(ChaCha8Rng);
 
 impl SynthRng {
+    /// The generator of `seed`.
     pub fn new(seed: u64) -> Self {
         Self(ChaCha8Rng::seed_from_u64(seed))
     }
@@ -58,6 +59,7 @@ impl SynthRng {
         self.0.gen_range(low..=high)
     }
 
+    /// `true` with probability `probability`.
     pub fn chance(&mut self, probability: f64) -> bool {
         self.0.gen::<f64>() < probability
     }
@@ -77,6 +79,7 @@ impl SynthRng {
         nalgebra::Vector3::new(r * phi.cos(), r * phi.sin(), z)
     }
 
+    /// 64 uniformly random bits.
     pub fn next_u64(&mut self) -> u64 {
         self.0.gen()
     }

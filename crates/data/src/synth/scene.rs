@@ -13,9 +13,11 @@ use nalgebra::{Isometry3, Matrix3, UnitQuaternion, Vector3};
 /// One thing in the scene. Object 0 of a [`Scene`] is always the room.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SceneObject {
+    /// The shape, in the object's local frame.
     pub shape: Shape,
     /// Face `f` uses `textures[f % textures.len()]`.
     pub textures: Vec<Texture>,
+    /// Its local-to-world motion over time.
     pub motion: Trajectory,
 }
 
@@ -28,7 +30,9 @@ pub struct SceneConfig {
     pub static_probability: f64,
     /// Room extents in metres: width (x), height (y), depth (z) ranges.
     pub room_width: (f64, f64),
+    /// Room height (y) range, metres.
     pub room_height: (f64, f64),
+    /// Room depth (z) range, metres.
     pub room_depth: (f64, f64),
     /// How objects move.
     pub object_motion: MotionRange,
@@ -71,20 +75,25 @@ impl Default for SceneConfig {
     }
 }
 
+/// A random scene: the room, its objects, the camera path and the light.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Scene {
     /// Object 0 is the room.
     pub objects: Vec<SceneObject>,
+    /// The camera's path over time.
     pub camera: CameraPath,
     /// Unit vector pointing towards the light, world space.
     pub light: Vector3<f64>,
+    /// Ambient share of the lighting; the directional light supplies `1 − ambient`.
     pub ambient: f64,
 }
 
 /// A ray's first hit in a [`SceneState`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SurfaceHit {
+    /// Index of the object hit in [`Scene::objects`].
     pub object: usize,
+    /// The ray parameter and face of the hit.
     pub hit: Hit,
     /// The hit point in the object's local frame (it moves with the object).
     pub local: Vector3<f64>,
@@ -95,6 +104,7 @@ pub struct SurfaceHit {
 /// An object's pose at one instant, prepared for fast ray tests.
 #[derive(Clone, Debug)]
 pub struct Placement {
+    /// The object's local-to-world transform at this time.
     pub local_to_world: Isometry3<f64>,
     rotation: Matrix3<f64>,
     centre: Vector3<f64>,
@@ -103,8 +113,11 @@ pub struct Placement {
 
 /// The scene frozen at one time: every object's placement.
 pub struct SceneState<'a> {
+    /// The scene.
     pub scene: &'a Scene,
+    /// The time, in frames.
     pub time: f64,
+    /// Every object's placement, by object index.
     pub placements: Vec<Placement>,
 }
 
@@ -295,6 +308,7 @@ impl SceneState<'_> {
             .coords
     }
 
+    /// The placement of object `object` at this time.
     pub fn placement(&self, object: usize) -> &Placement {
         &self.placements[object]
     }

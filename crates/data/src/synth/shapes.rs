@@ -8,21 +8,35 @@
 
 use nalgebra::Vector3;
 
+/// A shape in its local frame, sizes in metres.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Shape {
     /// Axis-aligned box centred at the origin with half-extents `half`.
-    Box { half: Vector3<f64> },
+    Box {
+        /// Half the side along each local axis, metres.
+        half: Vector3<f64>,
+    },
     /// Sphere of `radius` centred at the origin.
-    Sphere { radius: f64 },
+    Sphere {
+        /// Radius, metres.
+        radius: f64,
+    },
     /// Capped cylinder around the local z axis, z ∈ [−half_height, half_height].
-    Cylinder { radius: f64, half_height: f64 },
+    Cylinder {
+        /// Radius, metres.
+        radius: f64,
+        /// Half the length along z, metres.
+        half_height: f64,
+    },
 }
 
 /// Where a ray meets a shape: the ray parameter and which face (box: `2·axis + positive`,
 /// cylinder: 0 side, 1 bottom cap, 2 top cap, sphere: 0).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hit {
+    /// The ray parameter of the hit: z-depth for the renderer's rays.
     pub t: f64,
+    /// The face hit, numbered as above.
     pub face: u8,
 }
 
@@ -31,6 +45,7 @@ pub struct Hit {
 pub struct SurfacePoint {
     /// Unit outward normal.
     pub normal: Vector3<f64>,
+    /// Texture coordinates, metres along the surface.
     pub uv: [f64; 2],
 }
 

@@ -14,23 +14,47 @@ pub type Rgb = [f64; 3];
 /// about `1/(π·EDGE_SHARPNESS)` of a period to cross, i.e. ~8 % of a checker cell.
 const EDGE_SHARPNESS: f64 = 4.0;
 
+/// The two-colour pattern of a [`Texture`], sizes in metres along the surface.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Pattern {
     /// Squares of side `cell` metres.
-    Checker { cell: f64 },
+    Checker {
+        /// Side of a square, metres.
+        cell: f64,
+    },
     /// Parallel bands of `period` metres at `angle` radians from the u axis.
-    Stripes { period: f64, angle: f64 },
+    Stripes {
+        /// Width of a pair of bands, metres.
+        period: f64,
+        /// Direction across the bands, radians from the u axis.
+        angle: f64,
+    },
     /// Fractal value noise with features about `scale` metres wide.
-    Noise { scale: f64, octaves: u32, seed: u64 },
+    Noise {
+        /// Feature size, metres.
+        scale: f64,
+        /// Number of noise octaves summed.
+        octaves: u32,
+        /// Seed of the noise.
+        seed: u64,
+    },
     /// A ramp from colour a to b and back (a triangle wave), `period` metres along `angle`.
-    Gradient { period: f64, angle: f64 },
+    Gradient {
+        /// Length of one a→b→a cycle, metres.
+        period: f64,
+        /// Direction of the ramp, radians from the u axis.
+        angle: f64,
+    },
 }
 
 /// A two-colour pattern with a faint noise overlay that keeps flat regions textured.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Texture {
+    /// The pattern mixing the two colours.
     pub pattern: Pattern,
+    /// The first colour.
     pub colour_a: Rgb,
+    /// The second colour.
     pub colour_b: Rgb,
     /// Offset added to the texture coordinates, so patterns do not all start at the origin.
     pub offset: [f64; 2],
@@ -45,6 +69,8 @@ fn soft_square(phase: f64) -> f64 {
 }
 
 impl Texture {
+    /// A texture of `pattern` between the two colours, shifted by `offset` (metres), with
+    /// detail noise of amplitude `detail` drawn from `detail_seed`.
     pub fn new(
         pattern: Pattern,
         colour_a: Rgb,

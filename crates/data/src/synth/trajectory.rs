@@ -8,17 +8,24 @@ use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 /// One sinusoidal component of a position: `amplitude · sin(omega·t + phase)`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SineTerm {
+    /// Peak displacement along each world axis, metres.
     pub amplitude: Vector3<f64>,
+    /// Angular frequency, radians per frame.
     pub omega: f64,
+    /// Phase, radians.
     pub phase: f64,
 }
 
 /// How an object (or a point the camera uses) moves: `at(t)` is its local-to-world transform.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Trajectory {
+    /// Position the sines oscillate around, world, metres.
     pub centre: Vector3<f64>,
+    /// The sine components of the position.
     pub terms: Vec<SineTerm>,
+    /// Base orientation, before spin and wobble.
     pub orientation: UnitQuaternion<f64>,
+    /// The axis of the spin and the wobble.
     pub spin_axis: Unit<Vector3<f64>>,
     /// Radians per frame of steady rotation around `spin_axis`.
     pub spin_rate: f64,
@@ -84,18 +91,21 @@ impl Trajectory {
         }
     }
 
+    /// Whether it never moves.
     pub fn is_static(&self) -> bool {
         self.terms.iter().all(|t| t.amplitude == Vector3::zeros())
             && self.spin_rate == 0.0
             && self.wobble[0] == 0.0
     }
 
+    /// Position at time `t` (frames), world coordinates, metres.
     pub fn position(&self, t: f64) -> Vector3<f64> {
         self.terms.iter().fold(self.centre, |p, term| {
             p + term.amplitude * (term.omega * t + term.phase).sin()
         })
     }
 
+    /// Orientation at time `t` (frames).
     pub fn rotation(&self, t: f64) -> UnitQuaternion<f64> {
         let [amplitude, omega, phase] = self.wobble;
         let angle = self.spin_rate * t + amplitude * (omega * t + phase).sin();
@@ -112,11 +122,14 @@ impl Trajectory {
 /// (the world uses the OpenCV-like convention y down, so the floor is at +y).
 #[derive(Clone, Debug, PartialEq)]
 pub struct CameraPath {
+    /// The camera centre's motion.
     pub eye: Trajectory,
+    /// The motion of the point it looks at.
     pub target: Trajectory,
 }
 
 impl CameraPath {
+    /// World-to-camera pose at time `t` (frames), OpenCV axes.
     pub fn pose(&self, t: f64) -> tcod_geometry::Pose {
         let eye = self.eye.position(t);
         let target = self.target.position(t);
