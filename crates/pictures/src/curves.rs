@@ -1,5 +1,5 @@
 //! `RUN/curves.png`, the run's progress at a glance, drawn from `log.jsonl` (see
-//! `tcod_train::run_log`) with plotters: on top the training loss and each of its terms against
+//! `tcod_train::run::log`) with plotters: on top the training loss and each of its terms against
 //! steps (log scale: the terms differ by orders of magnitude) with the validation loss as
 //! dots; below, the validation L1 of each depth against steps (Θ: d_f, Θ's blend, against the
 //! input d_t and the prior d_p it blends; Φ: its input). Rewritten after every validation.

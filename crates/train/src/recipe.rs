@@ -1,4 +1,4 @@
-//! Training recipes (SPEC §3), read from TOML files under `configs/`.
+//! Training recipes (docs/method.md §3), read from TOML files under `configs/`.
 //!
 //! A recipe names the network it trains, the optimiser settings, the crops, the number of
 //! epochs and the loss weights. The defaults are the paper's; every field can be overridden in
@@ -12,8 +12,8 @@ use std::path::{Path, PathBuf};
 use tcod_fusion::FusionConfig;
 
 use crate::augment::Augmentation;
-use crate::samples::dataset_source::SourceConfig;
-use crate::samples::{PhiInput, SampleSettings};
+use crate::samples::SampleSettings;
+pub use crate::sources::config::{DataConfig, SyntheticData};
 
 /// Which network a recipe trains.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -62,77 +62,6 @@ pub struct SpatialLossWeights {
 impl Default for SpatialLossWeights {
     fn default() -> Self {
         Self { lambda_s: 0.03 }
-    }
-}
-
-/// Where the training and validation sequences come from (`[data]`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DataConfig {
-    /// Native sequence folders or glob patterns (`datasets/train/*`), relative to the working
-    /// directory. Each needs `gt/`.
-    pub sequences: Vec<String>,
-    /// Whole sequences held out for validation (never frames of a training sequence).
-    pub validation_sequences: Vec<String>,
-    /// Synthetic scenes rendered on the fly, in addition to (or instead of) `sequences`.
-    pub synthetic: Option<SyntheticData>,
-    /// Data sets read in their own layouts (`[[data.sources]]`: FlyingThings3D, Sintel,
-    /// ScanNet, COLMAP, native and Blender folders), in addition to the above.
-    pub sources: Vec<SourceConfig>,
-    /// What Φ trains on: `fused` (d_f of a trained Θ, the paper's) or `depth` (d_t).
-    pub phi_input: PhiInput,
-    /// Loader threads making samples ahead of the training step.
-    pub workers: usize,
-    /// Decoded (or rendered) frames kept in memory, for all sequences together (about 6 MB a
-    /// frame at 960×540, 0.2 MB at 160×128); each frame serves several samples.
-    pub cache_frames: usize,
-}
-
-impl Default for DataConfig {
-    fn default() -> Self {
-        Self {
-            sequences: Vec::new(),
-            validation_sequences: Vec::new(),
-            synthetic: None,
-            sources: Vec::new(),
-            phi_input: PhiInput::Fused,
-            workers: 2,
-            cache_frames: 64,
-        }
-    }
-}
-
-/// On-the-fly synthetic scenes of `tcod synth` (`[data.synthetic]`): new scenes from a seed,
-/// so a user can train without any data set on disk.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SyntheticData {
-    /// `train` (the default: a seed space disjoint from `eval`'s), `eval` or `quickstart`.
-    pub preset: String,
-    /// Training sequences.
-    pub sequences: usize,
-    /// Validation sequences: further scenes of the same preset, never trained on.
-    pub validation_sequences: usize,
-    pub frames: usize,
-    pub width: usize,
-    pub height: usize,
-    pub seed: u64,
-    /// The simulated depth estimator of `d_t`: `stereo` or `mono`.
-    pub estimator: String,
-}
-
-impl Default for SyntheticData {
-    fn default() -> Self {
-        Self {
-            preset: "train".into(),
-            sequences: 8,
-            validation_sequences: 1,
-            frames: 24,
-            width: 320,
-            height: 256,
-            seed: 0,
-            estimator: "stereo".into(),
-        }
     }
 }
 
@@ -409,36 +338,6 @@ impl Recipe {
     /// The recipe as TOML with every default written out.
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("a recipe always serialises")
-    }
-}
-
-impl SyntheticData {
-    pub fn validate(&self) -> Result<(), String> {
-        if tcod_data::synth::generate::Preset::from_name(&self.preset).is_none() {
-            return Err(format!(
-                "data.synthetic.preset must be quickstart, train or eval, got {:?}",
-                self.preset
-            ));
-        }
-        if tcod_data::synth::estimator::Estimator::preset(&self.estimator).is_none() {
-            return Err(format!(
-                "data.synthetic.estimator must be stereo or mono, got {:?}",
-                self.estimator
-            ));
-        }
-        if self.frames < 2 {
-            return Err(format!(
-                "data.synthetic.frames must be at least 2, got {}",
-                self.frames
-            ));
-        }
-        if self.width < 16 || self.height < 16 {
-            return Err(format!(
-                "data.synthetic.width and height must be at least 16, got {}×{}",
-                self.width, self.height
-            ));
-        }
-        Ok(())
     }
 }
 

@@ -8,7 +8,7 @@ use tcod_data::synth::layouts::{
     write_colmap_workspace, write_monocular_estimate, SparseModelOptions,
 };
 use tcod_data::{DepthFormat, FrameData, SequenceWriter};
-use tcod_train::samples::sources::open_sources;
+use tcod_train::sources::open_sources;
 use tcod_train::Recipe;
 
 fn recipe(dir: &Path, sources: &str) -> Result<Recipe, tcod_train::RecipeError> {

@@ -186,7 +186,7 @@ fn a_theta_that_favours_the_prior_keeps_doing_so_after_export_and_reimport() {
     let weights = summary.final_weights.unwrap();
 
     // A training sample (no augmentation) to ask Θ about.
-    let sources = tcod_train::samples::sources::open_sources(&recipe.data).unwrap();
+    let sources = tcod_train::sources::open_sources(&recipe.data).unwrap();
     let generator =
         tcod_train::samples::SampleGenerator::new(sources.training, recipe.sample_settings(false))
             .unwrap();
@@ -281,7 +281,7 @@ fn a_checkpoint_killed_midway_leaves_the_previous_one_to_resume_from() {
     std::fs::write(checkpoints.join(".model-2.bpk.partial"), b"half a record").unwrap();
     std::fs::remove_dir_all(broken.path().join("final")).unwrap();
     assert_eq!(
-        tcod_train::checkpoint::complete_rounds(&checkpoints),
+        tcod_train::run::checkpoint::complete_rounds(&checkpoints),
         vec![1]
     );
     let resumed = run(&recipe, broken.path(), true).unwrap();

@@ -10,12 +10,9 @@
 //! Everything random about a sample is drawn from one generator seeded by
 //! `(seed, epoch, index)`, so a resumed run sees the very same samples.
 
-pub mod dataset_source;
 pub mod export;
 pub mod phi;
 pub mod reproject;
-pub mod source;
-pub mod sources;
 pub mod theta;
 
 use rand::SeedableRng;
@@ -24,8 +21,8 @@ use tcod_fusion::FusionConfig;
 
 use crate::augment::{AugmentError, Augmentation};
 
+pub use crate::sources::sequence::{NativeSource, SequenceSource, SyntheticSource, TrainingFrame};
 pub use phi::{PhiInput, PhiSample};
-pub use source::{NativeSource, SequenceSource, SyntheticSource, TrainingFrame};
 pub use theta::{SampleGenerator, SampleMeta, SampleTimings, ThetaSample};
 
 /// What can go wrong making a sample.

@@ -8,9 +8,9 @@ use serde::Serialize;
 use tcod_geometry::{is_valid_depth, DepthMap, Image};
 
 use super::reproject::{reproject, with_source_points, View};
-use super::source::SequenceSource;
 use super::{sample_rng, SampleError, SampleSettings};
 use crate::augment::{self, ColourJitter, CropWindow, SampleAugmentation};
+use crate::sources::sequence::SequenceSource;
 
 /// One Θ training sample; every map is the same size (the crop). Depths in metres after the
 /// depth-scale augmentation, 0 where invalid.

@@ -11,7 +11,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use tcod_data::synth::generate::{generate, Preset, SynthOptions};
 use tcod_data::synth::render::RenderSettings;
 use tcod_train::loader::{theta_loader, LoaderOptions};
-use tcod_train::samples::source::{FrameCache, NativeSource, SequenceSource};
+use tcod_train::sources::sequence::{FrameCache, NativeSource, SequenceSource};
 use tcod_train::samples::{SampleGenerator, SampleTimings};
 use tcod_train::Recipe;
 

@@ -12,7 +12,7 @@ use tcod_nets::{Device, NormKind, SpatialFusionNet, TemporalFusionNet, Tensor};
 
 use crate::bench::{check_sizes, net_kind, Shape, TrainBenchError, TrainBenchOptions};
 use crate::recipe::{Network, SpatialLossWeights, TemporalLossWeights};
-use crate::steps::{phi_log_uncertainty, theta_logits};
+use crate::run::steps::{phi_log_uncertainty, theta_logits};
 use crate::Recipe;
 
 /// The measured step and its per-layer split (field names as `--json` writes them).

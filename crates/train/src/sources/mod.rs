@@ -1,5 +1,14 @@
 //! The training and validation sources a recipe's `[data]` section names: native folders,
 //! synthetic scenes and the data sets of `[[data.sources]]`.
+//!
+//! - [`config`]: the `[data]` section itself.
+//! - [`sequence`]: one sequence as a source of training frames (native folder, synthetic scene),
+//!   and the frame cache.
+//! - [`dataset`]: the data sets of `[[data.sources]]` in their published layouts.
+
+pub mod config;
+pub mod dataset;
+pub mod sequence;
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -8,12 +17,10 @@ use tcod_data::synth::estimator::Estimator;
 use tcod_data::synth::generate::{Preset, SynthOptions};
 use tcod_data::synth::render::RenderSettings;
 
-use super::dataset_source::open_dataset_sources;
-use super::source::{
-    expand_sequence_paths, FrameCache, NativeSource, SequenceSource, SyntheticSource,
-};
-use super::SampleError;
-use crate::recipe::{DataConfig, SyntheticData};
+use crate::samples::SampleError;
+use config::{DataConfig, SyntheticData};
+use dataset::open_dataset_sources;
+use sequence::{expand_sequence_paths, FrameCache, NativeSource, SequenceSource, SyntheticSource};
 
 /// Training sources and the held-out validation sources (whole sequences).
 pub struct Sources {

@@ -45,8 +45,8 @@ use tcod_data::datasets::DatasetSequence;
 use tcod_data::synth::rng::{derive_seed, tag};
 use tcod_geometry::Intrinsics;
 
-use super::source::{expand_sequence_paths, FrameCache, SequenceSource, TrainingFrame};
-use super::SampleError;
+use super::sequence::{expand_sequence_paths, FrameCache, SequenceSource, TrainingFrame};
+use crate::samples::SampleError;
 
 /// What kind of data a `[[data.sources]]` entry names.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -14,7 +14,7 @@ use tcod_nets::{SpatialFusionNet, TemporalFusionNet, Vgg16Features};
 
 use crate::loader::{PhiBatch, ThetaBatch};
 use crate::recipe::TemporalLossWeights;
-use crate::run_log::RunLog;
+use crate::run::log::RunLog;
 
 /// What a step hands to burn-train's metrics: the loss.
 pub struct StepOutput {

@@ -4,7 +4,7 @@
 //! `s·B .. (s+1)·B` of the run's schedule, and position `p` is sample `perm_e[p mod N]` of data
 //! epoch `e = p / N` (a permutation drawn from `(seed, e)`). burn-train's "epoch" is a *round* of
 //! up to `steps_per_round` steps, after which it validates and checkpoints (with the number of
-//! steps done, see [`crate::checkpoint`]). Because a batch depends only on its step number, a
+//! steps done, see [`crate::run::checkpoint`]). Because a batch depends only on its step number, a
 //! run resumed from any checkpoint sees exactly the batches an uninterrupted run would have
 //! seen.
 //!

@@ -12,7 +12,7 @@ use tcod_data::synth::rng::{derive_seed, tag};
 use tcod_data::Sequence;
 use tcod_geometry::{DepthMap, Image, Intrinsics, Pose};
 
-use super::SampleError;
+use crate::samples::SampleError;
 
 /// One frame with everything a training sample needs.
 #[derive(Clone, Debug, PartialEq)]

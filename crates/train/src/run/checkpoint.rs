@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use burn::train::checkpoint::{Checkpoint, Checkpointer, CheckpointerError};
 use tcod_data::formats::{write_staged, StagedFile};
 
-use crate::schedule::StepCursor;
+use crate::run::schedule::StepCursor;
 
 /// `DIR/<name>-<round>.bpk`, each written through a [`StagedFile`].
 pub struct AtomicCheckpointer {
@@ -38,7 +38,6 @@ impl AtomicCheckpointer {
     pub fn path(&self, round: usize) -> PathBuf {
         self.directory.join(format!("{}-{round}.bpk", self.name))
     }
-
 }
 
 impl<R: Checkpoint> Checkpointer<R> for AtomicCheckpointer {

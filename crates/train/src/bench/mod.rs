@@ -2,6 +2,8 @@
 //! loss, backward, Adam) of Θ or Φ on a synthetic batch, through burn-train's `Learner` as
 //! [`crate::run`] drives it, the effective MAC rate, and the peak memory where it can be read.
 
+pub mod step_profile;
+
 use std::time::Instant;
 
 use burn::tensor::TensorData;
@@ -11,7 +13,7 @@ use tcod_nets::{Device, NetKind, NormKind, SpatialFusionNet, TemporalFusionNet, 
 
 use crate::loader::{PhiBatch, ThetaBatch};
 use crate::recipe::{Network, SpatialLossWeights, TemporalLossWeights};
-use crate::steps::{PhiLearner, StepOutput, ThetaLearner};
+use crate::run::steps::{PhiLearner, StepOutput, ThetaLearner};
 use crate::Recipe;
 
 /// Training MACs of one sample are taken as 3 × the forward MACs (forward, and a backward pass
