@@ -4,7 +4,7 @@
 //! - [`formats`]: one module per file format (npy, 16-bit PNG, colour PNG/JPEG and masks, flo,
 //!   EXR, PFM, Sintel dpt/cam, PLY), readers and writers on [`tcod_geometry::Image`], and the
 //!   [`DepthFormat`] dispatch of native sequences.
-//! - [`sequence`]: the native sequence folder (SPEC §4): [`Sequence`] reads and validates it and
+//! - [`sequence`]: the native sequence folder (docs/method.md §4): [`Sequence`] reads and validates it and
 //!   loads frames lazily, [`SequenceWriter`] writes one.
 //! - [`check`]: the reprojection check behind `tcod check`.
 //! - [`datasets`]: readers of FlyingThings3D, MPI Sintel, ScanNet and COLMAP in their published

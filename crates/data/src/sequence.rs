@@ -1,4 +1,4 @@
-//! Native sequences (SPEC §4): what `tcod` reads and writes for custom, synthetic and Blender data.
+//! Native sequences (docs/method.md §4): what `tcod` reads and writes for custom, synthetic and Blender data.
 //!
 //! ```text
 //! SEQ/sequence.json         {"format": "tcod-sequence/1", "width": W, "height": H,

@@ -45,9 +45,12 @@ fn parse_options() -> Result<Options, String> {
                 let parsed = value
                     .split_once('x')
                     .and_then(|(w, h)| Some((w.parse().ok()?, h.parse().ok()?)))
-                    .filter(|&(w, h): &(usize, usize)| (16..=4096).contains(&w) && (16..=4096).contains(&h));
-                (options.width, options.height) =
-                    parsed.ok_or(format!("--size {value}: not WIDTHxHEIGHT with sides 16–4096"))?;
+                    .filter(|&(w, h): &(usize, usize)| {
+                        (16..=4096).contains(&w) && (16..=4096).contains(&h)
+                    });
+                (options.width, options.height) = parsed.ok_or(format!(
+                    "--size {value}: not WIDTHxHEIGHT with sides 16–4096"
+                ))?;
             }
             flag if flag.starts_with("--") => return Err(format!("unknown option {flag}")),
             path => options.bundle = Some(PathBuf::from(path)),

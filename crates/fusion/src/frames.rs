@@ -180,7 +180,10 @@ mod tests {
             },
         );
         let error = result.unwrap_err();
-        assert_eq!(error.to_string(), "frame 000002: bad input to the fusion step: missing");
+        assert_eq!(
+            error.to_string(),
+            "frame 000002: bad input to the fusion step: missing"
+        );
         assert_eq!(sunk, 2);
     }
 }

@@ -1,5 +1,5 @@
 //! TAE, the temporal alignment error of Video Depth Anything (its `benchmark/eval/eval_tae.py`;
-//! SPEC §5), beside the paper's metrics.
+//! docs/method.md §5), beside the paper's metrics.
 //!
 //! 1. One least-squares scale and shift of the prediction's inverse depth against the ground
 //!    truth's, over all pixels of the sequence with `1e-3 < g < max depth` and a valid

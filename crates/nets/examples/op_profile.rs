@@ -10,11 +10,11 @@ use std::time::Instant;
 
 use burn::tensor::{Device, Distribution, Tensor};
 use tcod_nets::complexity::layers;
-use tcod_nets::ops::cpu_conv::{conv2d_with, ConvShape, Isa, Padding};
 use tcod_nets::input::tensor_to_vec;
 use tcod_nets::layers::{
     max_pool, norm, rconv, reflect_pad1, same_conv, upsample2, zero_pad_conv, NormKind,
 };
+use tcod_nets::ops::cpu_conv::{conv2d_with, ConvShape, Isa, Padding};
 use tcod_nets::NetKind;
 
 /// CPU time of every thread of this process so far (Linux `schedstat`), in ms; 0 elsewhere.

@@ -10,11 +10,11 @@ use burn::tensor::module::{interpolate, max_pool2d};
 use burn::tensor::ops::{InterpolateMode, InterpolateOptions, MaxPoolOptions};
 use burn::tensor::{Distribution, Tensor};
 use tcod_nets::complexity::layers;
-use tcod_nets::ops::cpu_conv::{conv2d, conv2d_with, ConvError, ConvShape, Isa, Padding};
 use tcod_nets::input::tensor_to_vec;
 use tcod_nets::layers::{
     downsample2, max_pool, reflect_conv, reflect_pad1, resize_bilinear, upsample2, zero_pad_conv,
 };
+use tcod_nets::ops::cpu_conv::{conv2d, conv2d_with, ConvError, ConvShape, Isa, Padding};
 use tcod_nets::{Device, NetKind};
 
 /// Largest difference over the largest reference magnitude.

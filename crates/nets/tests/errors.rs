@@ -5,8 +5,8 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use common::parity_dir;
-use tcod_nets::FusionNetWeights;
 use tcod_nets::weights::SafetensorsOptions;
+use tcod_nets::FusionNetWeights;
 use tcod_nets::{Device, NetError, NetKind, NormKind, SpatialFusionNet, TemporalFusionNet};
 
 /// Rewrites a safetensors file through `edit` (a list of name, shape, f32 data).

@@ -7,8 +7,8 @@ mod common;
 use std::path::Path;
 
 use common::{max_abs_diff, parity_dir, read_io, to_tensor, to_vec};
-use tcod_nets::FusionNetWeights;
 use tcod_nets::weights::{AlphaConvention, Precision, SafetensorsOptions};
+use tcod_nets::FusionNetWeights;
 use tcod_nets::{Device, NormKind, SpatialFusionNet, TemporalFusionNet};
 
 const TOLERANCE: f32 = 1e-4;

@@ -22,9 +22,9 @@ use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Tensor, TensorData};
 use common::wgpu_device;
-use tcod_nets::FusionNetWeights;
 use tcod_nets::losses::{aleatoric, temporal_loss_terms};
 use tcod_nets::weights::{read_checkpoint, HostTensor, SafetensorsOptions};
+use tcod_nets::FusionNetWeights;
 use tcod_nets::{Device, NormKind, SpatialFusionNet, TemporalFusionNet};
 
 const BATCH: usize = 2;

@@ -6,11 +6,11 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::font::{draw_text, line_height, text_width};
+use crate::plot_canvas::PlotCanvas;
 use plotters::coord::combinators::IntoLogRange;
 use plotters::prelude::*;
 use serde_json::Value;
-use crate::font::{draw_text, line_height, text_width};
-use crate::plot_canvas::PlotCanvas;
 use tcod_data::formats::StagedFile;
 use tcod_geometry::Image;
 

@@ -17,7 +17,11 @@ pub fn disparity_scale(high: f32) -> ColourScale {
     ColourScale {
         map: ColourMap::Jet,
         low: 0.0,
-        high: if high.is_finite() && high > 0.0 { high } else { 1.0 },
+        high: if high.is_finite() && high > 0.0 {
+            high
+        } else {
+            1.0
+        },
         title: "disparity (px)".into(),
         no_data: Some("invalid".into()),
     }
@@ -39,7 +43,13 @@ pub struct DisparityMaps<'a> {
 pub fn disparity_picture(maps: &DisparityMaps<'_>, high: f32, title: &str) -> Image<u8> {
     let scale = disparity_scale(high);
     let colourise = |map: &Image<f32>| {
-        let masked = map.map(|&d| if d.is_finite() && d > 0.0 { d } else { f32::NAN });
+        let masked = map.map(|&d| {
+            if d.is_finite() && d > 0.0 {
+                d
+            } else {
+                f32::NAN
+            }
+        });
         scale.colourise(&masked)
     };
     let (width, height) = maps.disparity.size();

@@ -66,7 +66,10 @@ pub fn theta_sample_sheet(sample: &ThetaSampleMaps, title: &str) -> Image<u8> {
         (format!("c_p (k = {})", sample.k), rgb8(sample.prior_rgb)),
         ("g valid".to_string(), valid),
         ("d_t".to_string(), colourise_depth(sample.depth, range)),
-        ("d_p".to_string(), colourise_depth(sample.prior_depth, range)),
+        (
+            "d_p".to_string(),
+            colourise_depth(sample.prior_depth, range),
+        ),
         ("g".to_string(), colourise_depth(sample.gt, range)),
         ("BCE target: white = d_t".to_string(), target),
     ];

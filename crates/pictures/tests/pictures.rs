@@ -4,17 +4,17 @@
 
 use std::path::Path;
 
+use tcod_geometry::{DepthMap, Image};
+use tcod_metrics::epi::EpiSlices;
 use tcod_pictures::animation::read_animated_png;
 use tcod_pictures::colour_bar::{colour_bar_width, strip_placement};
 use tcod_pictures::contact_sheet::{CAPTION_HEIGHT, GAP, TITLE_HEIGHT};
-use tcod_pictures::panels::{
-    colourise_depth, comparison_frame, depth_picture, weights_picture, DepthMaps,
-    DepthRange, FrameConsistency, Layout, PanelScale, MIN_PANEL_WIDTH,
-};
 use tcod_pictures::epi::{epi_panels, epi_picture, epi_range};
+use tcod_pictures::panels::{
+    colourise_depth, comparison_frame, depth_picture, weights_picture, DepthMaps, DepthRange,
+    FrameConsistency, Layout, PanelScale, MIN_PANEL_WIDTH,
+};
 use tcod_pictures::video::{ComparisonVideo, VideoSettings};
-use tcod_geometry::{DepthMap, Image};
-use tcod_metrics::epi::EpiSlices;
 
 const W: usize = 64;
 const H: usize = 48;

@@ -9,8 +9,8 @@ use tcod_data::formats::rgb::write_rgb8;
 use tcod_data::formats::sintel::{write_cam, write_dpt};
 use tcod_data::synth::generate::{plan_sequences, synthesize_frame, Preset, SynthOptions};
 use tcod_data::{DepthFormat, FrameData, SequenceWriter};
-use tcod_train::sources::open_sources;
 use tcod_train::samples::SampleGenerator;
+use tcod_train::sources::open_sources;
 use tcod_train::Recipe;
 
 const WIDTH: usize = 64;

@@ -10,8 +10,8 @@ use tcod_data::{DepthFormat, FrameData, SequenceWriter};
 use tcod_nets::input::inverse_depth;
 use tcod_train::augment::Augmentation;
 use tcod_train::loader::{theta_loader, LoaderOptions};
-use tcod_train::sources::sequence::{FrameCache, NativeSource, SequenceSource};
 use tcod_train::samples::{SampleGenerator, SampleSettings};
+use tcod_train::sources::sequence::{FrameCache, NativeSource, SequenceSource};
 
 const MOTION: Motion = Motion {
     camera_step: 0.04,

@@ -10,8 +10,8 @@ use tcod_fusion::doubles::FixedAlpha;
 use tcod_geometry::{is_valid_depth, Image};
 use tcod_train::augment::{Augmentation, ColourJitter};
 use tcod_train::samples::phi::{phi_sample, PhiInput};
-use tcod_train::sources::sequence::SequenceSource;
 use tcod_train::samples::{SampleGenerator, SampleSettings, ThetaSample};
+use tcod_train::sources::sequence::SequenceSource;
 
 fn settings(crop: Option<[usize; 2]>, augment: bool, augmentation: Augmentation) -> SampleSettings {
     SampleSettings {

@@ -376,7 +376,6 @@ fn forward_inputs(path: &Path, height: usize, width: usize, value: f32) {
     write_safetensors(path, &header, &data);
 }
 
-
 /// One way to break a file: its name and the change.
 type Breaker = (&'static str, fn(&Path));
 

@@ -84,9 +84,19 @@ mod tests {
         assert_eq!(parse_size("64X32"), Ok(size(64, 32)));
         assert_eq!(parse_size("65536x65536"), Ok(size(65_536, 65_536)));
         assert_eq!(size(640, 480).to_string(), "640x480");
-        for bad in ["512", "0x5", "ax4", "4294967296x4294967296", "1x99999999", ""] {
+        for bad in [
+            "512",
+            "0x5",
+            "ax4",
+            "4294967296x4294967296",
+            "1x99999999",
+            "",
+        ] {
             let error = parse_size(bad).unwrap_err();
-            assert!(error.contains("WIDTHxHEIGHT (width first"), "{bad}: {error}");
+            assert!(
+                error.contains("WIDTHxHEIGHT (width first"),
+                "{bad}: {error}"
+            );
         }
     }
 }

@@ -168,7 +168,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         println!("  {what:<56} {}", path.display());
     }
     for network in ["temporal", "spatial"] {
-        let curves = args.out.join(network).join(tcod_pictures::curves::CURVES_FILE);
+        let curves = args
+            .out
+            .join(network)
+            .join(tcod_pictures::curves::CURVES_FILE);
         if curves.is_file() {
             let what = format!("training curves of the {network} network:");
             println!("  {what:<56} {}", curves.display());

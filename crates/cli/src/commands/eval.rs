@@ -4,15 +4,15 @@ use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use tcod_pictures::epi::epi_picture;
-use tcod_pictures::video::write_prediction_comparison;
-use tcod_pictures::write_png;
 use tcod_metrics::align::{align_to_truth, Alignment};
 use tcod_metrics::epi::EpiSlices;
 use tcod_metrics::evaluate::{evaluate, EvalOptions, FrameSource};
 use tcod_metrics::masks::DepthLimits;
 use tcod_metrics::source::{Prediction, SequenceFrames};
 use tcod_metrics::table::{format_csv, format_json, format_table, NamedReport};
+use tcod_pictures::epi::epi_picture;
+use tcod_pictures::video::write_prediction_comparison;
+use tcod_pictures::write_png;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Format {

@@ -8,8 +8,8 @@ use anyhow::Context;
 use tcod_fusion::bundle::set_manifest_config;
 use tcod_fusion::FusionConfig;
 use tcod_nets::bundle::{SPATIAL_FILE, TEMPORAL_FILE};
-use tcod_nets::FusionNetWeights;
 use tcod_nets::weights::{detect_format, WeightFormat};
+use tcod_nets::FusionNetWeights;
 use tcod_nets::{
     BundleManifest, Device, ModelBundle, NetEntry, NormKind, Precision, SpatialFusionNet,
     TemporalFusionNet, WeightSource,

@@ -9,9 +9,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use tcod_data::formats::ply::{write_ply, PlyPoint};
 use tcod_data::{DepthFormat, Sequence};
 use tcod_fusion::bundle::load_bundle;
+use tcod_fusion::{fuse_frames, FusionConfig, GlobalPointCloud, InputFrame, OnlineFuser};
 use tcod_pictures::panels::{write_frame_pictures, FusedMaps};
 use tcod_pictures::video::{mp4_beside, ComparisonVideo, COMPARISON_FILE, FUSED_LABEL};
-use tcod_fusion::{fuse_frames, FusionConfig, GlobalPointCloud, InputFrame, OnlineFuser};
 
 use crate::commands::args::device_arg;
 use crate::commands::output::{refuse_aliasing, StagedOutput};

@@ -10,11 +10,10 @@ use anyhow::{bail, Context};
 use crate::commands::args::{device_arg, parse_size, Size};
 use crate::commands::output::{refuse_aliasing, StagedOutput};
 use tcod_nets::complexity::complexity;
-use tcod_nets::FusionNetWeights;
 use tcod_nets::weights::{read_tensor_file, write_tensor_file, HostTensor};
+use tcod_nets::FusionNetWeights;
 use tcod_nets::{
-    Device, ModelBundle, NetKind, NormKind, Precision,
-    SpatialFusionNet, TemporalFusionNet, Tensor,
+    Device, ModelBundle, NetKind, NormKind, Precision, SpatialFusionNet, TemporalFusionNet, Tensor,
 };
 
 #[derive(clap::Subcommand)]

@@ -14,8 +14,8 @@ use std::sync::Arc;
 use tcod_data::formats::rgb::write_rgb8;
 use tcod_pictures::contact_sheet::contact_sheet;
 use tcod_train::samples::export::write_sample;
-use tcod_train::sources::open_sources;
 use tcod_train::samples::SampleGenerator;
+use tcod_train::sources::open_sources;
 use tcod_train::Recipe;
 
 use super::args::{parse_size, Size};

@@ -485,7 +485,10 @@ fn run_sequences(args: &Args) -> anyhow::Result<ExitCode> {
 pub fn estimate_folder(
     pairs: &tcod_data::datasets::pairs::StereoPairs,
     max_disparity: usize,
-) -> anyhow::Result<(tempfile::TempDir, tcod_data::datasets::estimated::EstimatedFolder)> {
+) -> anyhow::Result<(
+    tempfile::TempDir,
+    tcod_data::datasets::estimated::EstimatedFolder,
+)> {
     use tcod_data::datasets::estimated::{DepthEncoding, EstimatedFolder};
     let scratch = tempfile::tempdir().context("a temporary folder for the matcher's output")?;
     let mut matcher = Matcher::new(Config::with_max_disparity(max_disparity));
@@ -499,7 +502,10 @@ pub fn estimate_folder(
         let left = read_image(&frame.left, "left image")?;
         let right = read_image(&frame.right, "right image")?;
         let disparity = match_files(&mut matcher, &frame.left, &frame.right, &left, &right)?;
-        write_npy(scratch.path().join(format!("{}.npy", frame.name)), &disparity)?;
+        write_npy(
+            scratch.path().join(format!("{}.npy", frame.name)),
+            &disparity,
+        )?;
         progress.inc(1);
     }
     progress.finish_and_clear();

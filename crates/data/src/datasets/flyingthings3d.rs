@@ -1,4 +1,4 @@
-//! FlyingThings3D of the Scene Flow data sets (SPEC §4), read from the data set's root:
+//! FlyingThings3D of the Scene Flow data sets (docs/method.md §4), read from the data set's root:
 //!
 //! ```text
 //! ROOT/frames_{cleanpass,finalpass}/{TRAIN,TEST}/{A,B,C}/NNNN/{left,right}/FFFF.png   960×540

@@ -1,4 +1,4 @@
-//! A native sequence folder (SPEC §4) as a data-set sequence, where `depth/` may be absent: a
+//! A native sequence folder (docs/method.md §4) as a data-set sequence, where `depth/` may be absent: a
 //! Blender render (`datasets/blender/render.py`) or any folder with rgb, ground truth, poses and
 //! intrinsics gets its `d_t` from a simulator or a folder of maps instead.
 

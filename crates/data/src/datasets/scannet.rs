@@ -1,4 +1,4 @@
-//! ScanNet exports of the SensReader tool (SPEC §4):
+//! ScanNet exports of the SensReader tool (docs/method.md §4):
 //!
 //! ```text
 //! SCENE/color/N.jpg                 colour (1296×968 in ScanNet v2)

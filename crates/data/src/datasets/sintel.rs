@@ -1,4 +1,4 @@
-//! MPI Sintel, the depth/flow training set (SPEC §4), read from the data set's root:
+//! MPI Sintel, the depth/flow training set (docs/method.md §4), read from the data set's root:
 //!
 //! ```text
 //! ROOT/training/{clean,final}/SCENE/frame_NNNN.png     colour, 1024×436, from 0001

@@ -341,13 +341,29 @@ mod tests {
     #[test]
     fn temporary_names_are_hidden_keep_the_extension_and_fit_the_name_limit() {
         let short = StagedFile::new(Path::new("run/curves.png"));
-        let name = short.path().file_name().unwrap().to_string_lossy().into_owned();
-        assert!(name.starts_with('.') && name.ends_with(".curves.png"), "{name}");
+        let name = short
+            .path()
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
+        assert!(
+            name.starts_with('.') && name.ends_with(".curves.png"),
+            "{name}"
+        );
         assert_eq!(short.path().parent(), Some(Path::new("run")));
         let long_name = format!("{}.safetensors", "x".repeat(240));
         let long = StagedFile::new(&Path::new("final").join(&long_name));
-        let name = long.path().file_name().unwrap().to_string_lossy().into_owned();
-        assert!(name.len() <= MAX_NAME_BYTES && name.ends_with(".safetensors"), "{name}");
+        let name = long
+            .path()
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
+        assert!(
+            name.len() <= MAX_NAME_BYTES && name.ends_with(".safetensors"),
+            "{name}"
+        );
         assert_ne!(long.path(), long.target());
     }
 }

@@ -26,7 +26,7 @@ use crate::error::DataError;
 use std::path::Path;
 use tcod_geometry::DepthMap;
 
-/// The depth encodings of native sequences (SPEC §4).
+/// The depth encodings of native sequences (docs/method.md §4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum DepthFormat {

@@ -2,7 +2,7 @@
 //!
 //! Each sequence is one random [`Scene`] seen by the left camera (and, with `stereo`, by a right
 //! camera [`STEREO_BASELINE`] metres to its right, written as a second sequence folder
-//! `<name>_right/` with its own poses, flow and mask). A sequence folder holds (SPEC §4):
+//! `<name>_right/` with its own poses, flow and mask). A sequence folder holds (docs/method.md §4):
 //! `rgb/` (8-bit), `depth/` (the simulated estimate), `gt/` (exact z-depth), `flow/` (forward
 //! flow t→t+1 for every frame but the last; pixels whose point is occluded or leaves the view in
 //! frame t+1 hold [`UNKNOWN_FLOW`]) and `dynamic/` (255 where the pixel's 3-D point moves

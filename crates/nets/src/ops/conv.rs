@@ -21,8 +21,8 @@ use burn::nn::conv::Conv2d;
 use burn::nn::PaddingConfig2d;
 use burn::tensor::{Device, Tensor};
 
-use super::{cpu_conv, matmul_conv};
 use super::gather;
+use super::{cpu_conv, matmul_conv};
 use crate::profile::{observe_module, observe_op, op_label, record};
 
 /// Runs an `rconv`: reflection padding by one pixel, then the unpadded 3×3 convolution.
@@ -50,11 +50,13 @@ pub fn reflect_pad1(x: Tensor<4>) -> Tensor<4> {
 /// [`same_conv`](crate::layers::same_conv).
 pub fn zero_pad_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     let label = conv_label(conv, &x);
-    record(&label, || match cpu_conv::flex::try_conv2d(conv, x, false) {
-        Ok(y) => y,
-        Err(x) => {
-            observe_module("conv", &label, &x, conv, training_conv);
-            training_conv(conv, x)
+    record(&label, || {
+        match cpu_conv::flex::try_conv2d(conv, x, false) {
+            Ok(y) => y,
+            Err(x) => {
+                observe_module("conv", &label, &x, conv, training_conv);
+                training_conv(conv, x)
+            }
         }
     })
 }

@@ -18,7 +18,6 @@ use crate::temporal::TemporalFusionNet;
 use crate::unet::UNet;
 use crate::weights::HostTensor;
 
-
 /// One network timed on one device.
 #[derive(serde::Serialize)]
 pub struct NetTiming {
@@ -69,7 +68,6 @@ pub struct ProfiledLayer {
     pub ms: f64,
 }
 
-
 impl NetProfile {
     fn new(total_ms: f64, layers: Vec<LayerTime>, norms_alone_ms: f64) -> Self {
         let layers: Vec<ProfiledLayer> = layers
@@ -110,7 +108,6 @@ impl NetProfile {
     }
 }
 
-
 /// `conv 3x3 @256x256`, `max pool`, `reflect pad`…: a label without its channel counts.
 fn layer_kind(label: &str) -> String {
     match label.split_once(" @") {
@@ -125,7 +122,6 @@ fn layer_kind(label: &str) -> String {
             .join(" "),
     }
 }
-
 
 /// A deterministic, smooth-ish input in [0.1, 1.1] (inverse depth and colour alike).
 fn test_input(channels: usize, height: usize, width: usize, device: &Device) -> Tensor<4> {

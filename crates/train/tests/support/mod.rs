@@ -8,8 +8,8 @@ use std::sync::Arc;
 
 use tcod_geometry::nalgebra::{Matrix3, Rotation3, Vector3};
 use tcod_geometry::{DepthMap, Image, Intrinsics, Pose};
-use tcod_train::sources::sequence::{SequenceSource, TrainingFrame};
 use tcod_train::samples::SampleError;
+use tcod_train::sources::sequence::{SequenceSource, TrainingFrame};
 
 pub const WALL_Z: f64 = 6.0;
 pub const OBJECT_Z: f64 = 2.5;

@@ -121,10 +121,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
         for t in &timings {
             if let Some(profile) = &t.profile {
-                print_profile(profile, &format!(
-                    "{} on {}, {}x{}",
-                    t.net, t.device, t.height, t.width
-                ));
+                print_profile(
+                    profile,
+                    &format!("{} on {}, {}x{}", t.net, t.device, t.height, t.width),
+                );
             }
         }
     }

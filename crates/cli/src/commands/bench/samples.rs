@@ -11,8 +11,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use tcod_data::synth::generate::{generate, Preset, SynthOptions};
 use tcod_data::synth::render::RenderSettings;
 use tcod_train::loader::{theta_loader, LoaderOptions};
-use tcod_train::sources::sequence::{FrameCache, NativeSource, SequenceSource};
 use tcod_train::samples::{SampleGenerator, SampleTimings};
+use tcod_train::sources::sequence::{FrameCache, NativeSource, SequenceSource};
 use tcod_train::Recipe;
 
 use crate::commands::args::{parse_size, Size};

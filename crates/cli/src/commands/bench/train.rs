@@ -7,11 +7,11 @@ use std::process::ExitCode;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use tcod_nets::NetKind;
+use tcod_train::bench::step_profile::{profile_train_step, StepProfile};
 use tcod_train::bench::{
     bench_train_with_progress, check_sizes, TrainBenchError, TrainBenchOptions, TrainBenchReport,
 };
 use tcod_train::recipe::Network;
-use tcod_train::bench::step_profile::{profile_train_step, StepProfile};
 
 use crate::commands::args::{device_arg, parse_size, Size};
 
