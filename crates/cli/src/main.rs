@@ -2,6 +2,10 @@
 //!
 //! The binary is thin: each subcommand parses its arguments, calls one crate and reports.
 
+// The doc comments of the argument structs are `--help` text that clap prints as written, not
+// rustdoc: `[data]`, `<name>` and `[0,1]` are meant literally there.
+#![allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
+
 mod commands;
 
 use clap::{Parser, Subcommand};

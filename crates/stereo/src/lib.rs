@@ -4,9 +4,9 @@
 //!
 //! 1. [`census`]: each image becomes census bit strings (5×5 or 7×7 window);
 //! 2. [`cost`]: the cost volume, Hamming distances in bytes for `0 ≤ d < max_disparity`;
-//! 3. [`aggregate`]: path costs along 4 or 8 directions with P1 and an intensity-adaptive P2,
+//! 3. `aggregate`: path costs along 4 or 8 directions with P1 and an intensity-adaptive P2,
 //!    summed in u16;
-//! 4. [`select`]: winner-take-all, uniqueness, sub-pixel parabola, left–right check;
+//! 4. `select`: winner-take-all, uniqueness, sub-pixel parabola, left–right check;
 //! 5. [`refine`]: speckle removal and a median over valid neighbours;
 //! 6. [`depth`]: disparity → z-depth `f·B/d`.
 //!

@@ -4,7 +4,7 @@
 //! - [`recipe`]: a training recipe; [`sources`]: where its frames come from; [`samples`] and
 //!   [`augment`]: Θ's and Φ's samples; [`loader`]: batches for burn.
 //! - [`run`]: a training run and its folder (checkpoints, log, schedule, progress, the learners).
-//! - [`bench`]: the speed of a step, and its per-layer profile.
+//! - [`bench`](mod@bench): the speed of a step, and its per-layer profile.
 //!
 //! Layering: [`samples`] and [`augment`] hold no burn types (they work on the geometry crate's
 //! images, like the online pipeline); [`loader`] turns samples into burn batches.

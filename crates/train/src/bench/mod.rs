@@ -2,6 +2,7 @@
 //! loss, backward, Adam) of Θ or Φ on a synthetic batch, through burn-train's `Learner` as
 //! [`crate::run`] drives it, the effective MAC rate, and the peak memory where it can be read.
 
+pub mod samples;
 pub mod step_profile;
 
 use std::time::Instant;

@@ -9,7 +9,7 @@
 //! ```
 //!
 //! burn-train runs the loop (`SupervisedTraining` with its single-device strategy, the loss
-//! metric, its dashboard or plain progress lines, checkpoints through [`AtomicCheckpointer`]);
+//! metric, its dashboard or plain progress lines, checkpoints through [`AtomicCheckpointer`](checkpoint::AtomicCheckpointer));
 //! its "epoch" is a round of `checkpoint_every` steps (see [`crate::run::schedule`]). `--resume`
 //! continues from the last complete round and reproduces the uninterrupted run's batches.
 //! Ctrl-C stops after the current step; the run resumes from its last round's checkpoint.

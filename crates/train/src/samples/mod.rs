@@ -38,6 +38,9 @@ pub enum SampleError {
     Config(String),
     #[error("Θ failed on a Φ sample: {0}")]
     Temporal(String),
+    /// The parallel loader could not deliver a batch.
+    #[error("sample loader: {0}")]
+    Loader(String),
 }
 
 /// How samples are made (from a recipe, or from `tcod samples`' flags).

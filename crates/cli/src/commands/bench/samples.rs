@@ -4,14 +4,14 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use tcod_data::synth::generate::{generate, Preset, SynthOptions};
 use tcod_data::synth::render::RenderSettings;
-use tcod_train::loader::{theta_loader, LoaderOptions};
-use tcod_train::samples::{SampleGenerator, SampleTimings};
+use tcod_train::bench::samples::bench_samples;
+use tcod_train::samples::SampleGenerator;
 use tcod_train::sources::sequence::{FrameCache, NativeSource, SequenceSource};
 use tcod_train::Recipe;
 
@@ -93,42 +93,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         recipe.sample_settings(true),
     )?);
 
-    // Throughput through the loader, as training consumes it.
-    let options = LoaderOptions {
-        batch_size: 1,
-        workers: args.workers,
-        shuffle: Some(0),
-        inverse_depth: true,
-        device: tcod_nets::default_device(),
-    };
-    let started = Instant::now();
-    let mut drawn = 0usize;
-    let mut epoch = 0u64;
-    while drawn < args.samples {
-        let loader = theta_loader(generator.clone(), epoch, &options);
-        for batch in loader.iter() {
-            let batch = batch.map_err(|e| anyhow::anyhow!("{e}"))?;
-            drawn += batch.depth.dims()[0];
-            if drawn >= args.samples {
-                break;
-            }
-        }
-        epoch += 1;
-    }
-    let elapsed = started.elapsed();
-    let per_second = drawn as f64 / elapsed.as_secs_f64();
-
-    // One sample at a time on this thread: where its time goes.
-    let profiled = generator.len().min(24);
-    let mut sum = SampleTimings::default();
-    for index in 0..profiled {
-        let (_, t) = generator.theta_sample_timed(1000, index)?;
-        sum.load += t.load;
-        sum.backproject += t.backproject;
-        sum.splat += t.splat;
-        sum.augment += t.augment;
-    }
-    let ms = |d: Duration| d.as_secs_f64() * 1e3 / profiled as f64;
+    let bench = bench_samples(&generator, args.samples, args.workers)?;
+    let (drawn, elapsed, per_second, profiled) = (
+        bench.drawn,
+        bench.elapsed,
+        bench.per_second(),
+        bench.profiled,
+    );
+    let sum = bench.split;
+    let ms = |d: Duration| bench.mean_ms(d);
     let total = ms(sum.total());
     let splat_share = ms(sum.splat) / total;
 
