@@ -36,7 +36,7 @@ use super::colmap_points::{check_tracks, find_points_file, read_points, ColmapPo
 use super::consistency::{best_translation_scale, leading_pairs, median_error, scale_translations};
 use super::estimated::{DepthEncoding, EstimatedFolder};
 use super::{
-    check_size, require_dir, DatasetFrame, DatasetReader, DatasetSummary, FrameRecord, ReaderHeader,
+    check_size, require_dir, DatasetFrame, DatasetReader, DatasetSummary, ReaderFrame, ReaderHeader,
 };
 use crate::error::DataError;
 use crate::formats::colmap_array::read_colmap_array;
@@ -412,17 +412,21 @@ enum ColmapDepth {
 }
 
 impl ColmapDepth {
-    fn path(&self, frame: &Frame) -> Result<PathBuf, DataError> {
+    fn path(&self, frame: &ReaderFrame<Files>) -> Result<PathBuf, DataError> {
         match self {
             Self::Folder(folder) => folder.path(&frame.name),
             Self::Dense { dir, kind } => {
-                let path = dir.join(format!("{}.{}.bin", frame.image_name, kind.name()));
+                let path = dir.join(format!("{}.{}.bin", frame.files.image_name, kind.name()));
                 if path.is_file() {
                     Ok(path)
                 } else {
                     Err(super::missing_file(
                         &path,
-                        &format!("the {} depth map of {}", kind.name(), frame.image_name),
+                        &format!(
+                            "the {} depth map of {}",
+                            kind.name(),
+                            frame.files.image_name
+                        ),
                     ))
                 }
             }
@@ -436,7 +440,11 @@ impl ColmapDepth {
         }
     }
 
-    fn read(&self, frame: &Frame, size: (usize, usize)) -> Result<DepthMap, DataError> {
+    fn read(
+        &self,
+        frame: &ReaderFrame<Files>,
+        size: (usize, usize),
+    ) -> Result<DepthMap, DataError> {
         match self {
             Self::Folder(folder) => folder.read(&frame.name, size),
             Self::Dense { .. } => {
@@ -482,31 +490,20 @@ impl Default for ColmapOptions {
     }
 }
 
-/// One registered image: its files, name and pose.
+/// Where one registered image's data lies, and its ids in the model.
 #[derive(Clone, Debug)]
-pub struct Frame {
-    name: String,
+pub struct Files {
     /// The image's file name in the model (names a dense workspace's maps).
     image_name: String,
     /// The image's id in the model (names it in the points' tracks).
     image_id: u32,
     image: PathBuf,
-    pose: Pose,
-}
-
-impl FrameRecord for Frame {
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn pose(&self) -> Pose {
-        self.pose
-    }
 }
 
 /// An opened COLMAP scene.
 #[derive(Clone, Debug)]
 pub struct Colmap {
-    header: ReaderHeader<Frame>,
+    header: ReaderHeader<Files>,
     depth: ColmapDepth,
     gt: Option<EstimatedFolder>,
     scale: f64,
@@ -623,19 +620,25 @@ impl Colmap {
             if !path.is_file() {
                 return Err(super::missing_file(&path, &format!("image {}", image.name)));
             }
-            frames.push(Frame {
+            frames.push(ReaderFrame {
                 name: stem,
-                image_name: image.name.clone(),
-                image_id: image.id,
-                image: path,
                 pose: image.pose(&images_file)?,
+                files: Files {
+                    image_name: image.name.clone(),
+                    image_id: image.id,
+                    image: path,
+                },
             });
         }
         let (intrinsics, width, height, _) = camera.expect("at least one image");
         let size = (width, height);
-        let found = image_dimensions(&frames[0].image)?;
+        let found = image_dimensions(&frames[0].files.image)?;
         if found != size {
-            return Err(DataError::size_mismatch(&frames[0].image, size, found));
+            return Err(DataError::size_mismatch(
+                &frames[0].files.image,
+                size,
+                found,
+            ));
         }
         let frame_names: Vec<&str> = frames.iter().map(|f| f.name.as_str()).collect();
         let missing: Vec<String> = frames
@@ -771,7 +774,7 @@ impl Colmap {
             .frames
             .iter()
             .enumerate()
-            .map(|(i, f)| (f.image_id, i))
+            .map(|(i, f)| (f.files.image_id, i))
             .collect();
         let mut observed = vec![Vec::new(); self.header.frames.len()];
         for point in points {
@@ -791,9 +794,9 @@ impl Colmap {
 }
 
 impl DatasetReader for Colmap {
-    type Frame = Frame;
+    type Files = Files;
 
-    fn header(&self) -> &ReaderHeader<Frame> {
+    fn header(&self) -> &ReaderHeader<Files> {
         &self.header
     }
 
@@ -804,7 +807,11 @@ impl DatasetReader for Colmap {
     fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError> {
         let frame = &self.header.frames[index];
         Ok(DatasetFrame {
-            rgb: check_size(&frame.image, read_rgb8(&frame.image)?, self.header.size)?,
+            rgb: check_size(
+                &frame.files.image,
+                read_rgb8(&frame.files.image)?,
+                self.header.size,
+            )?,
             depth: Some(self.depth.read(frame, self.header.size)?),
             gt: self
                 .gt

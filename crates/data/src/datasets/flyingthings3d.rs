@@ -21,7 +21,7 @@ use super::consistency::{choose, leading_pairs, CLEAR_RATIO};
 use super::sintel::{Camera, Pass};
 use super::{
     check_size, missing_file, require_dir, DatasetFrame, DatasetReader, DatasetSummary,
-    FrameRecord, ReaderHeader,
+    ReaderFrame, ReaderHeader,
 };
 use crate::error::DataError;
 use crate::formats::pfm::read_pfm;
@@ -221,29 +221,18 @@ pub fn list_scenes(root: &Path, split: &str, pass: Pass) -> Result<Vec<String>, 
     Ok(scenes)
 }
 
-/// One frame of the scene: its files, name and pose.
+/// Where one frame's data lies.
 #[derive(Clone, Debug)]
-pub struct Frame {
-    name: String,
+pub struct Files {
     rgb: PathBuf,
     disparity: PathBuf,
     flow: Option<PathBuf>,
-    pose: Pose,
-}
-
-impl FrameRecord for Frame {
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn pose(&self) -> Pose {
-        self.pose
-    }
 }
 
 /// One opened FlyingThings3D scene and camera.
 #[derive(Clone, Debug)]
 pub struct FlyingThings3D {
-    header: ReaderHeader<Frame>,
+    header: ReaderHeader<Files>,
     focal: f64,
     convention: PoseConvention,
 }
@@ -330,12 +319,14 @@ impl FlyingThings3D {
             } else {
                 *right
             });
-            frames.push(Frame {
+            frames.push(ReaderFrame {
                 name,
-                rgb,
-                disparity,
-                flow,
                 pose: Pose::identity(),
+                files: Files {
+                    rgb,
+                    disparity,
+                    flow,
+                },
             });
         }
         if frames.is_empty() {
@@ -367,9 +358,11 @@ impl FlyingThings3D {
             ));
         }
         // Flow is kept only when every frame but the last has it.
-        let flows = frames.iter().filter(|f| f.flow.is_some()).count();
+        let flows = frames.iter().filter(|f| f.files.flow.is_some()).count();
         let flow_complete = flows + 1 >= frames.len()
-            && frames[..frames.len() - 1].iter().all(|f| f.flow.is_some());
+            && frames[..frames.len() - 1]
+                .iter()
+                .all(|f| f.files.flow.is_some());
         if has_flow && !flow_complete {
             warnings.push(format!(
                 "optical flow is incomplete in {} ({flows} files) and is left out",
@@ -377,9 +370,9 @@ impl FlyingThings3D {
             ));
         }
         if !flow_complete {
-            frames.iter_mut().for_each(|f| f.flow = None);
+            frames.iter_mut().for_each(|f| f.files.flow = None);
         }
-        let size = crate::formats::rgb::image_dimensions(&frames[0].rgb)?;
+        let size = crate::formats::rgb::image_dimensions(&frames[0].files.rgb)?;
         let (cx, cy) = ((size.0 as f64 - 1.0) / 2.0, (size.1 as f64 - 1.0) / 2.0);
         let intrinsics = Intrinsics::new(options.focal, options.focal, cx, cy)
             .map_err(|e| DataError::invalid(root, e.to_string()))?;
@@ -438,7 +431,7 @@ impl FlyingThings3D {
     }
 
     fn depth_of(&self, index: usize) -> Result<DepthMap, DataError> {
-        let path = &self.header.frames[index].disparity;
+        let path = &self.header.frames[index].files.disparity;
         let disparity = read_pfm(path)?;
         if disparity.channels() != 1 {
             return Err(DataError::unsupported(
@@ -523,15 +516,15 @@ impl FlyingThings3D {
 }
 
 impl DatasetReader for FlyingThings3D {
-    type Frame = Frame;
+    type Files = Files;
 
-    fn header(&self) -> &ReaderHeader<Frame> {
+    fn header(&self) -> &ReaderHeader<Files> {
         &self.header
     }
 
     fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError> {
         let frame = &self.header.frames[index];
-        let flow = match &frame.flow {
+        let flow = match &frame.files.flow {
             Some(path) => {
                 let raw = check_size(path, read_pfm(path)?, self.header.size)?;
                 if raw.channels() < 2 {
@@ -550,7 +543,11 @@ impl DatasetReader for FlyingThings3D {
             None => None,
         };
         Ok(DatasetFrame {
-            rgb: check_size(&frame.rgb, read_rgb8(&frame.rgb)?, self.header.size)?,
+            rgb: check_size(
+                &frame.files.rgb,
+                read_rgb8(&frame.files.rgb)?,
+                self.header.size,
+            )?,
             gt: Some(self.depth_of(index)?),
             depth: None,
             flow,

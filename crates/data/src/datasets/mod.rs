@@ -93,12 +93,15 @@ impl std::fmt::Display for DatasetSummary {
     }
 }
 
-/// The frame records of a [`DatasetReader`]: whatever paths each holds, a name and a pose.
-pub trait FrameRecord: Send + Sync {
+/// One frame of a [`DatasetReader`]: its name, its pose, and the reader's own files for it.
+#[derive(Clone, Debug)]
+pub struct ReaderFrame<F> {
     /// The frame's name: the data set's own file stem, safe as a native frame name.
-    fn name(&self) -> &str;
+    pub name: String,
     /// World-to-camera, OpenCV axes, metres.
-    fn pose(&self) -> Pose;
+    pub pose: Pose,
+    /// Where the frame's data lies, as this reader needs it.
+    pub files: F,
 }
 
 /// What every reader knows once it has opened a sequence, before reading any frame.
@@ -111,16 +114,16 @@ pub struct ReaderHeader<F> {
     /// The camera of every frame.
     pub intrinsics: Intrinsics,
     /// The frames, in order.
-    pub frames: Vec<F>,
+    pub frames: Vec<ReaderFrame<F>>,
 }
 
 /// A data set reader in the readers' shared shape: a [`ReaderHeader`] and a way to load a frame.
 /// Every one is a [`DatasetSequence`], its accessors read from the header.
 pub trait DatasetReader: Send + Sync {
-    /// The reader's record of one frame.
-    type Frame: FrameRecord;
+    /// The reader's files of one frame.
+    type Files: Send + Sync;
     /// The reader's header.
-    fn header(&self) -> &ReaderHeader<Self::Frame>;
+    fn header(&self) -> &ReaderHeader<Self::Files>;
     /// Loads frame `index`; errors name the file.
     fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError>;
     /// See [`DatasetSequence::observed_points`].
@@ -143,10 +146,10 @@ impl<R: DatasetReader> DatasetSequence for R {
         self.header().intrinsics
     }
     fn frame_name(&self, index: usize) -> &str {
-        self.header().frames[index].name()
+        &self.header().frames[index].name
     }
     fn pose(&self, index: usize) -> Pose {
-        self.header().frames[index].pose()
+        self.header().frames[index].pose
     }
     fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError> {
         DatasetReader::read_frame(self, index)

@@ -16,7 +16,7 @@ use super::resample::{resize_depth_nearest, resize_rgb8};
 use super::text::matrix4;
 use super::{
     check_size, missing_file, require_dir, DatasetFrame, DatasetReader, DatasetSummary,
-    FrameRecord, ReaderHeader,
+    ReaderFrame, ReaderHeader,
 };
 use crate::error::DataError;
 use crate::formats::png16::read_png16_depth;
@@ -31,28 +31,17 @@ pub struct ScanNetOptions {
     pub size: Option<(usize, usize)>,
 }
 
-/// One usable frame.
+/// Where one usable frame's data lies.
 #[derive(Clone, Debug)]
-pub struct Frame {
-    name: String,
+pub struct Files {
     color: PathBuf,
     depth: PathBuf,
-    pose: Pose,
-}
-
-impl FrameRecord for Frame {
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn pose(&self) -> Pose {
-        self.pose
-    }
 }
 
 /// An opened ScanNet export.
 #[derive(Clone, Debug)]
 pub struct ScanNet {
-    header: ReaderHeader<Frame>,
+    header: ReaderHeader<Files>,
     depth_size: (usize, usize),
     color_size: (usize, usize),
 }
@@ -118,11 +107,10 @@ impl ScanNet {
             let pose = Pose::from_camera_to_world(camera_to_world).map_err(|e| {
                 DataError::invalid(&pose_path, format!("camera-to-world pose: {e}"))
             })?;
-            frames.push(Frame {
+            frames.push(ReaderFrame {
                 name,
-                color,
-                depth,
                 pose,
+                files: Files { color, depth },
             });
         }
         if !skipped.is_empty() {
@@ -135,8 +123,8 @@ impl ScanNet {
         let Some(first) = frames.first() else {
             return Err(DataError::invalid(dir, "no frame has a finite pose"));
         };
-        let depth_size = image_dimensions(&first.depth)?;
-        let color_size = image_dimensions(&first.color)?;
+        let depth_size = image_dimensions(&first.files.depth)?;
+        let color_size = image_dimensions(&first.files.color)?;
         let size = options.size.unwrap_or(depth_size);
         if size.0 == 0 || size.1 == 0 {
             return Err(DataError::invalid(
@@ -193,18 +181,22 @@ impl ScanNet {
 }
 
 impl DatasetReader for ScanNet {
-    type Frame = Frame;
+    type Files = Files;
 
-    fn header(&self) -> &ReaderHeader<Frame> {
+    fn header(&self) -> &ReaderHeader<Files> {
         &self.header
     }
 
     fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError> {
         let frame = &self.header.frames[index];
-        let color = check_size(&frame.color, read_rgb8(&frame.color)?, self.color_size)?;
+        let color = check_size(
+            &frame.files.color,
+            read_rgb8(&frame.files.color)?,
+            self.color_size,
+        )?;
         let depth = check_size(
-            &frame.depth,
-            read_png16_depth(&frame.depth)?,
+            &frame.files.depth,
+            read_png16_depth(&frame.files.depth)?,
             self.depth_size,
         )?;
         let depth = resize_depth_nearest(&depth, self.header.size.0, self.header.size.1);

@@ -12,14 +12,14 @@
 
 use super::{
     check_size, missing_file, require_dir, DatasetFrame, DatasetReader, DatasetSummary,
-    FrameRecord, ReaderHeader,
+    ReaderFrame, ReaderHeader,
 };
 use crate::error::DataError;
 use crate::formats::flo::read_flo;
 use crate::formats::rgb::{image_dimensions, read_rgb8};
 use crate::formats::sintel::{read_cam, read_dpt};
 use std::path::{Path, PathBuf};
-use tcod_geometry::{Intrinsics, Pose};
+use tcod_geometry::Intrinsics;
 
 /// Rendering pass of the colour images (Sintel and FlyingThings3D).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -82,29 +82,18 @@ impl Camera {
 /// How intrinsics of two frames may differ and still count as one camera.
 const INTRINSICS_TOLERANCE: f64 = 1e-6;
 
-/// One frame of the scene: its files, name and pose.
+/// Where one frame's data lies.
 #[derive(Clone, Debug)]
-pub struct Frame {
-    name: String,
+pub struct Files {
     rgb: PathBuf,
     depth: PathBuf,
     flow: Option<PathBuf>,
-    pose: Pose,
-}
-
-impl FrameRecord for Frame {
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn pose(&self) -> Pose {
-        self.pose
-    }
 }
 
 /// One opened Sintel scene.
 #[derive(Clone, Debug)]
 pub struct Sintel {
-    header: ReaderHeader<Frame>,
+    header: ReaderHeader<Files>,
 }
 
 /// `ROOT/training`, or `ROOT` itself when it is the training folder.
@@ -207,11 +196,13 @@ impl Sintel {
             if has_flow && flow.is_none() && i < last {
                 flow_missing.push(name.clone());
             }
-            frames.push(Frame {
-                rgb: image_dir.join(format!("{name}.png")),
+            frames.push(ReaderFrame {
+                files: Files {
+                    rgb: image_dir.join(format!("{name}.png")),
+                    depth,
+                    flow,
+                },
                 name,
-                depth,
-                flow,
                 pose,
             });
         }
@@ -225,7 +216,7 @@ impl Sintel {
                 ),
             ));
         }
-        let size = image_dimensions(&frames[0].rgb)?;
+        let size = image_dimensions(&frames[0].files.rgb)?;
         let mut warnings = Vec::new();
         if !has_flow {
             warnings.push(format!("no flow folder {}", flow_dir.display()));
@@ -257,24 +248,29 @@ impl Sintel {
 }
 
 impl DatasetReader for Sintel {
-    type Frame = Frame;
+    type Files = Files;
 
-    fn header(&self) -> &ReaderHeader<Frame> {
+    fn header(&self) -> &ReaderHeader<Files> {
         &self.header
     }
 
     fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError> {
         let frame = &self.header.frames[index];
         let flow = frame
+            .files
             .flow
             .as_ref()
             .map(|p| check_size(p, read_flo(p)?, self.header.size))
             .transpose()?;
         Ok(DatasetFrame {
-            rgb: check_size(&frame.rgb, read_rgb8(&frame.rgb)?, self.header.size)?,
+            rgb: check_size(
+                &frame.files.rgb,
+                read_rgb8(&frame.files.rgb)?,
+                self.header.size,
+            )?,
             gt: Some(check_size(
-                &frame.depth,
-                read_dpt(&frame.depth)?,
+                &frame.files.depth,
+                read_dpt(&frame.files.depth)?,
                 self.header.size,
             )?),
             depth: None,

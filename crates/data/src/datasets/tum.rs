@@ -18,7 +18,7 @@
 
 use super::{
     check_size, missing_file, require_dir, DatasetFrame, DatasetReader, DatasetSummary,
-    FrameRecord, ReaderHeader,
+    ReaderFrame, ReaderHeader,
 };
 use crate::error::DataError;
 use crate::formats::png16::read_png16;
@@ -210,28 +210,17 @@ impl TumOptions {
     }
 }
 
-/// One associated frame: its files, name and pose.
+/// Where one associated frame's data lies.
 #[derive(Clone, Debug)]
-pub struct Frame {
-    name: String,
+pub struct Files {
     rgb: PathBuf,
     depth: PathBuf,
-    pose: Pose,
-}
-
-impl FrameRecord for Frame {
-    fn name(&self) -> &str {
-        &self.name
-    }
-    fn pose(&self) -> Pose {
-        self.pose
-    }
 }
 
 /// An opened TUM RGB-D folder (or image + depth folders with a trajectory).
 #[derive(Clone, Debug)]
 pub struct Tum {
-    header: ReaderHeader<Frame>,
+    header: ReaderHeader<Files>,
     depth_factor: f64,
 }
 
@@ -304,11 +293,13 @@ impl Tum {
                 no_pose.push(name);
                 continue;
             };
-            frames.push(Frame {
+            frames.push(ReaderFrame {
                 name,
-                rgb: rgb_path.clone(),
-                depth: depth_path.clone(),
                 pose: *pose,
+                files: Files {
+                    rgb: rgb_path.clone(),
+                    depth: depth_path.clone(),
+                },
             });
         }
         if frames.is_empty() {
@@ -324,7 +315,7 @@ impl Tum {
             ));
         }
         for frame in &frames {
-            for path in [&frame.rgb, &frame.depth] {
+            for path in [&frame.files.rgb, &frame.files.depth] {
                 if !path.is_file() {
                     return Err(missing_file(
                         path,
@@ -333,15 +324,21 @@ impl Tum {
                 }
             }
         }
-        let size = image_dimensions(&frames[0].rgb)?;
-        let depth_size = image_dimensions(&frames[0].depth)?;
+        let size = image_dimensions(&frames[0].files.rgb)?;
+        let depth_size = image_dimensions(&frames[0].files.depth)?;
         if depth_size != size {
-            return Err(DataError::size_mismatch(&frames[0].depth, size, depth_size));
+            return Err(DataError::size_mismatch(
+                &frames[0].files.depth,
+                size,
+                depth_size,
+            ));
         }
         options
             .intrinsics
             .validate_for_image(size.0, size.1)
-            .map_err(|e| DataError::invalid(&frames[0].rgb, format!("the intrinsics: {e}")))?;
+            .map_err(|e| {
+                DataError::invalid(&frames[0].files.rgb, format!("the intrinsics: {e}"))
+            })?;
         let mut summary = DatasetSummary {
             description: format!("TUM RGB-D {}", dir.display()),
             frames: frames.len(),
@@ -419,17 +416,21 @@ impl Tum {
 }
 
 impl DatasetReader for Tum {
-    type Frame = Frame;
+    type Files = Files;
 
-    fn header(&self) -> &ReaderHeader<Frame> {
+    fn header(&self) -> &ReaderHeader<Files> {
         &self.header
     }
 
     fn read_frame(&self, index: usize) -> Result<DatasetFrame, DataError> {
         let frame = &self.header.frames[index];
-        let depth = self.read_depth(&frame.depth)?;
+        let depth = self.read_depth(&frame.files.depth)?;
         Ok(DatasetFrame {
-            rgb: check_size(&frame.rgb, read_rgb8(&frame.rgb)?, self.header.size)?,
+            rgb: check_size(
+                &frame.files.rgb,
+                read_rgb8(&frame.files.rgb)?,
+                self.header.size,
+            )?,
             gt: Some(depth.clone()),
             depth: Some(depth),
             flow: None,
