@@ -58,7 +58,7 @@ pub(crate) fn observe_op(
     );
 }
 
-/// `label channels @HxW` of a tensor, how the profiles name a parameter-free layer.
+/// `label channels @WxH` of a tensor, how the profiles name a parameter-free layer.
 pub(crate) fn op_label(op: &str, x: &Tensor<4>) -> String {
     let [_, channels, height, width] = x.dims();
     format!("{op} {channels}ch @{width}x{height}")
