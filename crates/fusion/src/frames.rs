@@ -1,9 +1,8 @@
 //! A stream of frames fed through the fuser one by one, each result handed to a sink: what
-//! `tcod infer` does over a recorded sequence (the sink writes depth, pictures and video) and
+//! `tcod infer` does over a recorded sequence (its frames read by the caller) (the sink writes depth, pictures and video) and
 //! `tcod bench pipeline` over synthetic frames (the sink keeps the timings). A camera loop that
 //! has frames one at a time calls [`OnlineFuser::step`] itself.
 
-use tcod_data::{DataError, Sequence};
 use tcod_geometry::{DepthMap, Image, Intrinsics, Pose};
 
 use crate::error::FusionError;
@@ -24,19 +23,6 @@ pub struct InputFrame {
     pub pose: Pose,
     /// The camera.
     pub intrinsics: Intrinsics,
-}
-
-impl InputFrame {
-    /// Frame `index` of a native sequence.
-    pub fn from_sequence(sequence: &Sequence, index: usize) -> Result<Self, DataError> {
-        Ok(Self {
-            name: sequence.frame_name(index).to_string(),
-            rgb: sequence.read_rgb(index)?,
-            depth: sequence.read_depth(index)?,
-            pose: *sequence.pose(index),
-            intrinsics: *sequence.intrinsics(),
-        })
-    }
 }
 
 /// What a run over a stream of frames did.

@@ -144,7 +144,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let run = fuse_frames(
         &mut fuser,
         frames,
-        |i| InputFrame::from_sequence(&sequence, i).map_err(anyhow::Error::from),
+        |i| sequence_frame(&sequence, i),
         |i, frame, out, fuser| -> anyhow::Result<()> {
             check_finite_output(&out.fused, &frame.name, &args.input)?;
             for format in &formats {
@@ -240,6 +240,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Frame `index` of a native sequence as the fuser takes it.
+fn sequence_frame(sequence: &Sequence, index: usize) -> anyhow::Result<InputFrame> {
+    Ok(InputFrame {
+        name: sequence.frame_name(index).to_string(),
+        rgb: sequence.read_rgb(index)?,
+        depth: sequence.read_depth(index)?,
+        pose: *sequence.pose(index),
+        intrinsics: *sequence.intrinsics(),
+    })
 }
 
 /// Refuses to write a fused frame holding NaN or infinity (a depth map must hold depths or 0
