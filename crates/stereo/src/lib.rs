@@ -27,6 +27,7 @@ pub mod rig;
 pub mod score;
 mod select;
 pub mod synthetic;
+pub mod timing;
 
 pub use census::{gray_from_f32, gray_from_u8, GrayImage};
 pub use config::{Census, Config, Paths, MAX_DISPARITY_RANGE};

@@ -6,10 +6,10 @@ use crate::commands::stereo::{match_files, MatcherArgs};
 use anyhow::{bail, Context};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Instant;
 use tcod_data::formats::npy::write_npy;
 use tcod_data::formats::rgb::{read_rgb8, write_rgb8};
 use tcod_stereo::synthetic::{benchmark_spec, textured_pair};
+use tcod_stereo::timing::time_runs;
 use tcod_stereo::{Isa, Matcher};
 
 #[derive(clap::Args)]
@@ -71,15 +71,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
     };
     let mut matcher = Matcher::new(config.clone());
-    let mut disparity = match_files(&mut matcher, &left_path, &right_path, &left, &right)?;
-    let mut times = Vec::with_capacity(args.repeats);
-    for _ in 0..args.repeats {
-        let start = Instant::now();
-        disparity = match_files(&mut matcher, &left_path, &right_path, &left, &right)?;
-        times.push(start.elapsed().as_secs_f64() * 1e3);
-    }
-    times.sort_by(f64::total_cmp);
-    let median = times[times.len() / 2];
+    let (disparity, times) = time_runs(args.repeats, || {
+        match_files(&mut matcher, &left_path, &right_path, &left, &right)
+    })?;
+    let median = times.median_ms();
     if args.json {
         println!("{}", serde_json::json!({ "ms": median }));
         return Ok(ExitCode::SUCCESS);
@@ -95,9 +90,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         rayon::current_num_threads(),
         Isa::detect().name(),
         median,
-        times[0],
-        times[times.len() - 1],
-        times.len()
+        times.min_ms(),
+        times.max_ms(),
+        times.sorted_ms.len()
     );
     if let Some(pair) = truth {
         let width = pair.truth.width();
