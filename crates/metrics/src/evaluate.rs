@@ -8,7 +8,7 @@
 //! over the frames once the first has fitted it.
 
 use crate::align::{align_to_truth, Alignment};
-pub use crate::frames::{EvalError, EvalFrame, FrameSource, InMemoryFrames};
+use crate::frames::{EvalError, EvalFrame, FrameSource};
 use crate::masks::DepthLimits;
 use crate::optical_flow::{estimate_flow, to_grey, TvL1Params, METHOD};
 use crate::spatial::SpatialAccumulator;

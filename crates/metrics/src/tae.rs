@@ -292,10 +292,10 @@ mod tests {
         // The whole definition, its own (here degenerate: a constant) fit included, on exact
         // ground truth, and on a prediction off by a sequence-wide factor.
         for factor in [1.0f32, 3.0] {
-            let source = crate::evaluate::InMemoryFrames {
+            let source = crate::frames::InMemoryFrames {
                 intrinsics: k,
                 frames: (0..4)
-                    .map(|t| crate::evaluate::EvalFrame {
+                    .map(|t| crate::frames::EvalFrame {
                         name: format!("{t}"),
                         colour: Image::filled(32, 24, 3, 0.5),
                         prediction: frames[t].map(|&g| g * factor),

@@ -5,7 +5,8 @@ use tcod_data::formats::npy::write_npy;
 use tcod_data::formats::DepthFormat;
 use tcod_data::sequence::{FrameData, SequenceWriter};
 use tcod_geometry::{Image, Intrinsics, Pose};
-use tcod_metrics::evaluate::{evaluate, EvalError, EvalOptions};
+use tcod_metrics::evaluate::{evaluate, EvalOptions};
+use tcod_metrics::frames::EvalError;
 use tcod_metrics::source::{Prediction, SequenceFrames};
 
 const W: usize = 24;

@@ -3,7 +3,8 @@
 //! temporal metrics and 0.1 % for the spatial ones. Skips when `../shared` is absent.
 
 use std::path::{Path, PathBuf};
-use tcod_metrics::evaluate::{evaluate, EvalOptions, FrameSource};
+use tcod_metrics::evaluate::{evaluate, EvalOptions};
+use tcod_metrics::frames::FrameSource;
 use tcod_metrics::source::{Prediction, SequenceFrames};
 
 fn reference_dir() -> Option<PathBuf> {

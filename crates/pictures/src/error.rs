@@ -51,5 +51,5 @@ pub enum PictureError {
     #[error(transparent)]
     Data(#[from] tcod_data::DataError),
     #[error(transparent)]
-    Eval(#[from] tcod_metrics::evaluate::EvalError),
+    Eval(#[from] tcod_metrics::frames::EvalError),
 }

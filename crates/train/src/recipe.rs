@@ -13,7 +13,7 @@ use tcod_fusion::FusionConfig;
 
 use crate::augment::Augmentation;
 use crate::samples::SampleSettings;
-pub use crate::sources::config::{DataConfig, SyntheticData};
+use crate::sources::config::DataConfig;
 
 /// Which network a recipe trains.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -344,6 +344,7 @@ impl Recipe {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sources::config::SyntheticData;
 
     fn configs_dir() -> PathBuf {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")

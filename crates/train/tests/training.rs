@@ -4,8 +4,9 @@
 
 use std::path::Path;
 
-use tcod_train::recipe::{Network, Recipe, SyntheticData};
+use tcod_train::recipe::{Network, Recipe};
 use tcod_train::run::{train, TrainRequest, TrainSummary};
+use tcod_train::sources::config::SyntheticData;
 
 /// A tiny recipe on two synthetic sequences of 4 frames at 48×32 (one held out).
 fn tiny(network: Network, fixed_batch: bool) -> Recipe {
