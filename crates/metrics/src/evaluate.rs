@@ -315,6 +315,7 @@ pub fn evaluate(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::frames::InMemoryFrames;
     use tcod_geometry::{Intrinsics, Pose};
 
     const W: usize = 40;
