@@ -12,9 +12,8 @@
 //! 128×96 is above the size where burn's GroupNorm broke on wgpu (Θ's outer layer norm holds
 //! 24·96·128 = 294,912 > 2¹⁸ values), so the fault of issue 17 fails this test.
 //!
-//! Needs a `tcod` built with `tcod-cli/wgpu` (see this crate's `wgpu` feature). Without a wgpu
-//! adapter the test skips, except in CI (`CI` set), where that is a failure.
-#![cfg(feature = "wgpu")]
+//! The `tcod` of `cargo test --workspace` has wgpu compiled in (this crate's manifest says
+//! why). Without a wgpu adapter the test skips, except in CI (`CI` set), where that is a failure.
 
 use std::path::Path;
 
@@ -101,8 +100,8 @@ fn infer_on_wgpu_matches_flex_on_the_first_fused_frame_and_stays_close() {
         let stderr = String::from_utf8_lossy(&output.stderr);
         assert!(
             !stderr.contains("cargo feature `wgpu`"),
-            "the tcod binary under test has no wgpu: build it with tcod-cli/wgpu in the same \
-             cargo call (tests/Cargo.toml, feature `wgpu`): {stderr}"
+            "the tcod binary under test has no wgpu: build it in the same cargo call as these \
+             tests (`cargo test --workspace`; tests/Cargo.toml says why): {stderr}"
         );
         if stderr.contains("no wgpu adapter") {
             assert!(

@@ -67,9 +67,15 @@ fn ndarray_device() -> Result<Device, NetError> {
     })
 }
 
+/// The wgpu device, its adapter acquired now: without one, burn-wgpu would panic inside the
+/// first tensor operation instead of saying what is missing.
 #[cfg(feature = "wgpu")]
 fn wgpu_device() -> Result<Device, NetError> {
-    Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice))
+    Device::wgpu_options()
+        .init()
+        .map_err(|error| NetError::NoWgpuAdapter {
+            reason: error.to_string(),
+        })
 }
 
 #[cfg(not(feature = "wgpu"))]

@@ -152,6 +152,15 @@ pub enum NetError {
         /// The cargo feature that compiles it in.
         feature: &'static str,
     },
+    /// wgpu is compiled in, but the machine offers it no adapter.
+    #[error(
+        "device wgpu: no wgpu adapter found ({reason}); a GPU driver with Vulkan, Metal or DX12 \
+         is needed, or Mesa's software Vulkan (lavapipe, `mesa-vulkan-drivers`)"
+    )]
+    NoWgpuAdapter {
+        /// What wgpu said.
+        reason: String,
+    },
     /// A device name nobody knows.
     #[error("unknown device `{0}` (expected flex, ndarray, wgpu or cuda)")]
     UnknownDevice(String),

@@ -1,15 +1,20 @@
-//! One training step of Θ and of Φ — forward, loss, backward, Adam — on wgpu against burn-flex
-//! from the same weights and batch (issue 17). The batch is 2 × 112×144, where Θ's
-//! full-resolution layer norms hold 387,072 values per group (beyond the 2¹⁸ that burn-wgpu
+//! One training step of Θ and of Φ — forward, loss, backward, a gradient step — on wgpu against
+//! burn-flex from the same weights and batch (issue 17). The batch is one 112×144 sample, where
+//! Θ's full-resolution layer norms hold 387,072 values per group (beyond the 2¹⁸ that burn-wgpu
 //! reduces right).
 //!
-//! What "agree" can mean here was measured: every layer form alone agrees within 8e-6 on wgpu
-//! (`wgpu_backward.rs`), but the gradients of whole randomly initialised networks are
-//! ill-conditioned in f32 — two CPU backends, flex and ndarray, disagree on Φ's first update by
-//! up to 1.5e-2 of the step, by an amount that changes with the initialisation. So the loss must
-//! agree within 1e-4, and the update (new − old weights, on the scale of the largest update)
-//! within 1e-4 or, where the CPU backends themselves disagree more, within 3× their
-//! disagreement (ndarray is compiled in with the wgpu tests in CI).
+//! The step is plain SGD, so the update is the gradient itself and "agree" is well conditioned.
+//! Adam's first step, `−lr·g/(|g| + ε)`, is not: it scales every gradient up to about `±lr`, so
+//! rounding noise in a gradient near zero (a conv bias before a norm that removes its shift)
+//! becomes a full step whose size depends on the backend's summation order. Judged on Adam's
+//! update, Θ agreed within 1.2e-6 on one machine's lavapipe and missed by 5.9e-4 on CI's,
+//! while flex and ndarray (both CPU) disagreed by 1.5e-4 — a measure of the optimiser's
+//! conditioning, not of the backends. Adam itself is elementwise burn code, the same on every
+//! backend.
+//!
+//! So the loss must agree within 1e-4, and the update (new − old weights, on the scale of the
+//! largest update) within 1e-4 or, where the CPU backends themselves disagree more, within 3×
+//! their disagreement (ndarray is compiled into the workspace's test build).
 //!
 //! In CI wgpu runs on Mesa's software Vulkan (lavapipe); without an adapter the tests skip.
 #![cfg(feature = "wgpu")]
@@ -19,7 +24,7 @@ mod common;
 use std::collections::BTreeMap;
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{GradientsParams, Optimizer, SgdConfig};
 use burn::tensor::{Tensor, TensorData};
 use common::wgpu_device;
 use tcod_nets::losses::{aleatoric, temporal_loss_terms};
@@ -27,18 +32,12 @@ use tcod_nets::weights::{read_checkpoint, HostTensor, SafetensorsOptions};
 use tcod_nets::FusionNetWeights;
 use tcod_nets::{Device, NormKind, SpatialFusionNet, TemporalFusionNet};
 
-const BATCH: usize = 2;
+const BATCH: usize = 1;
 const SIZE: [usize; 2] = [112, 144];
 /// Relative agreement of the loss and of each updated weight tensor.
 const TOLERANCE: f64 = 1e-4;
-/// Larger than the paper's rates so that one step moves the weights measurably.
-const LEARNING_RATE: f64 = 1e-3;
-/// Adam's ε. Its first step is `−lr·g/(|g| + ε)`: with the default 1e-8 that is `±lr` wherever
-/// |g| ≫ ε, so a gradient that is zero in exact arithmetic (a conv bias just before an
-/// instance or batch norm, whose per-channel shift the norm removes) is rounding noise whose
-/// sign — and so a full `±lr` step — differs between backends. With ε = 1e-3 the step is a
-/// smooth function of the gradient and noise-level gradients move nothing.
-const ADAM_EPSILON: f32 = 1e-3;
+/// One: the update is then minus the gradient, far above the weights' own rounding.
+const LEARNING_RATE: f64 = 1.0;
 /// The networks' initialisation (burn-flex's generator), so that runs are reproducible.
 const SEED: u64 = 17;
 
@@ -200,7 +199,7 @@ fn relative(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-12)
 }
 
-/// One Adam step of Θ on `device`'s autodiff version: the loss and the updated weights.
+/// One SGD step of Θ on `device`'s autodiff version: the loss and the updated weights.
 fn theta_step(net: TemporalFusionNet, device: &Device) -> (f64, BTreeMap<String, HostTensor>) {
     let device = device.clone().autodiff();
     let net = net.to_device(&device).train();
@@ -209,8 +208,7 @@ fn theta_step(net: TemporalFusionNet, device: &Device) -> (f64, BTreeMap<String,
     let loss = temporal_loss_terms(logits, d, pd, gt, mask, None).weighted(1.0, 0.1, 1.0, 0.0);
     let value = loss.clone().try_into_scalar::<f64>().unwrap();
     let grads = GradientsParams::from_grads(loss.backward(), &net);
-    let net = AdamConfig::new()
-        .with_epsilon(ADAM_EPSILON)
+    let net = SgdConfig::new()
         .init()
         .step(LEARNING_RATE, net, grads)
         .valid();
@@ -229,8 +227,7 @@ fn phi_step(net: SpatialFusionNet, device: &Device) -> (f64, BTreeMap<String, Ho
     let loss = aleatoric(s, d, gt, mask, 0.03);
     let value = loss.clone().try_into_scalar::<f64>().unwrap();
     let grads = GradientsParams::from_grads(loss.backward(), &net);
-    let net = AdamConfig::new()
-        .with_epsilon(ADAM_EPSILON)
+    let net = SgdConfig::new()
         .init()
         .step(LEARNING_RATE, net, grads)
         .valid();

@@ -22,16 +22,16 @@ impl std::fmt::Display for Size {
     }
 }
 
-/// Parses `WIDTHxHEIGHT` (also `W×H`, `WxH` with a capital X), each side between 1 and
-/// [`MAX_SIDE`]; commands with narrower bounds check them themselves.
+/// Parses `WIDTHxHEIGHT` (also `W×H`, `WxH` with a capital X) or the named form
+/// `width=W,height=H` (either order), each side between 1 and [`MAX_SIDE`]; commands with
+/// narrower bounds check them themselves.
 pub fn parse_size(text: &str) -> Result<Size, String> {
     let explain = || {
         format!(
-            "`{text}` is not WIDTHxHEIGHT (width first, e.g. 640x480) with sides between 1 and \
-             {MAX_SIDE}"
+            "`{text}` is not WIDTHxHEIGHT (width first, e.g. 640x480, or width=640,height=480) \
+             with sides between 1 and {MAX_SIDE}"
         )
     };
-    let (width, height) = text.split_once(['x', 'X', '×']).ok_or_else(explain)?;
     let side = |part: &str| {
         part.trim()
             .parse::<usize>()
@@ -39,35 +39,62 @@ pub fn parse_size(text: &str) -> Result<Size, String> {
             .filter(|v| (1..=MAX_SIDE).contains(v))
             .ok_or_else(explain)
     };
+    if text.contains('=') {
+        return parse_named_size(text, side).ok_or_else(explain)?;
+    }
+    let (width, height) = text.split_once(['x', 'X', '×']).ok_or_else(explain)?;
     Ok(Size {
         width: side(width)?,
         height: side(height)?,
     })
 }
 
+/// `width=W,height=H` in either order (`w=`/`h=` too); `None` when the keys are not exactly
+/// one width and one height.
+fn parse_named_size(
+    text: &str,
+    side: impl Fn(&str) -> Result<usize, String>,
+) -> Option<Result<Size, String>> {
+    let (mut width, mut height) = (None, None);
+    for part in text.split(',') {
+        let (key, value) = part.split_once('=')?;
+        let slot = match key.trim().to_ascii_lowercase().as_str() {
+            "width" | "w" => &mut width,
+            "height" | "h" => &mut height,
+            _ => return None,
+        };
+        if slot.replace(value).is_some() {
+            return None;
+        }
+    }
+    let (width, height) = (width?, height?);
+    Some(side(width).and_then(|width| Ok(Size { width, height: side(height)? })))
+}
+
+/// [`parse_size`] for the commands that read HEIGHTxWIDTH before every size became width first
+/// (`model`, `samples --crop`, `bench nets|pipeline|samples|train`): a portrait `AxB` there is
+/// most likely the old order, so it is refused with both readings unless written with named
+/// sides. Landscape and square sizes read the same in both orders' intent.
+pub fn parse_size_once_height_first(text: &str) -> Result<Size, String> {
+    let size = parse_size(text)?;
+    if size.height > size.width && !text.contains('=') {
+        let Size { width, height } = size;
+        return Err(format!(
+            "`{text}` reads as {width} wide and {height} high: sizes are WIDTHxHEIGHT, width \
+             first, and this command read HEIGHTxWIDTH before. For {height} wide and {width} \
+             high write {height}x{width}; to mean the portrait size, write \
+             width={width},height={height}"
+        ));
+    }
+    Ok(size)
+}
+
 /// The device called `name`, with the list of compiled devices in the error.
 pub fn device_arg(name: &str) -> anyhow::Result<Device> {
-    let device = device_by_name(name).with_context(|| {
+    device_by_name(name).with_context(|| {
         format!(
             "choosing the device (this build has: {})",
             compiled_devices().join(", ")
-        )
-    })?;
-    #[cfg(feature = "wgpu")]
-    if name.trim().eq_ignore_ascii_case("wgpu") {
-        return wgpu_with_adapter();
-    }
-    Ok(device)
-}
-
-/// The wgpu device, acquired now: without an adapter burn-wgpu would panic inside its first
-/// tensor operation instead of saying what is missing.
-#[cfg(feature = "wgpu")]
-fn wgpu_with_adapter() -> anyhow::Result<Device> {
-    Device::wgpu_options().init().map_err(|error| {
-        anyhow::anyhow!(
-            "device wgpu: no wgpu adapter found ({error}); a GPU driver with Vulkan, Metal or \
-             DX12 is needed, or Mesa's software Vulkan (lavapipe, `mesa-vulkan-drivers`)"
         )
     })
 }
@@ -98,5 +125,43 @@ mod tests {
                 "{bad}: {error}"
             );
         }
+    }
+
+    #[test]
+    fn named_sides_read_in_either_order() {
+        let size = |width, height| Size { width, height };
+        assert_eq!(parse_size("width=480,height=640"), Ok(size(480, 640)));
+        assert_eq!(parse_size("H=640, w=480"), Ok(size(480, 640)));
+        for bad in [
+            "width=480",
+            "width=480,width=640",
+            "width=480,depth=640",
+            "width=0,height=4",
+            "width=4,height=x",
+            "width=4;height=4",
+        ] {
+            let error = parse_size(bad).unwrap_err();
+            assert!(error.contains("width=640,height=480"), "{bad}: {error}");
+        }
+    }
+
+    #[test]
+    fn a_portrait_size_where_the_order_flipped_is_refused_with_both_readings() {
+        let size = |width, height| Size { width, height };
+        assert_eq!(parse_size_once_height_first("640x480"), Ok(size(640, 480)));
+        assert_eq!(parse_size_once_height_first("256x256"), Ok(size(256, 256)));
+        let error = parse_size_once_height_first("256x320").unwrap_err();
+        for part in [
+            "256 wide and 320 high",
+            "this command read HEIGHTxWIDTH before",
+            "write 320x256",
+            "width=256,height=320",
+        ] {
+            assert!(error.contains(part), "{part}: {error}");
+        }
+        assert_eq!(
+            parse_size_once_height_first("width=256,height=320"),
+            Ok(size(256, 320))
+        );
     }
 }

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 
 use anyhow::{bail, Context};
 
-use crate::commands::args::{device_arg, parse_size, Size};
+use crate::commands::args::{device_arg, parse_size_once_height_first, Size};
 use crate::commands::output::{refuse_aliasing, StagedOutput};
 use tcod_nets::complexity::complexity;
 use tcod_nets::weights::{read_tensor_file, write_tensor_file, HostTensor};
@@ -33,8 +33,9 @@ pub struct SummaryArgs {
     #[arg(long)]
     net: NetKind,
     /// Input size WIDTHxHEIGHT (e.g. 512x512); sizes that are not multiples of 16 count at the
-    /// padded size the network runs at.
-    #[arg(long, default_value = "512x512", value_parser = parse_size)]
+    /// padded size the network runs at. A portrait size is written width=W,height=H (this command
+    /// read HEIGHTxWIDTH before).
+    #[arg(long, default_value = "512x512", value_parser = parse_size_once_height_first)]
     size: Size,
     /// Output format: text or json (keys `parameters`, `macs`, ...).
     #[arg(long, default_value = "text")]

@@ -18,7 +18,7 @@ use tcod_train::samples::SampleGenerator;
 use tcod_train::sources::open_sources;
 use tcod_train::Recipe;
 
-use super::args::{parse_size, Size};
+use super::args::{parse_size_once_height_first, Size};
 
 /// Samples shown in `DIR/contact_sheet.png` (each sample also has its own `sheet.png`).
 const SHEET_SAMPLES: usize = 6;
@@ -55,8 +55,9 @@ pub struct Args {
     /// No augmentation: the whole frame, depth scale 1, colours as recorded.
     #[arg(long)]
     no_augment: bool,
-    /// Crop size WIDTHxHEIGHT with --sequence (a recipe has its own `crop`).
-    #[arg(long, value_parser = parse_size, conflicts_with = "config")]
+    /// Crop size WIDTHxHEIGHT with --sequence (a recipe has its own `crop`). A portrait size is
+    /// written width=W,height=H (this command read HEIGHTxWIDTH before).
+    #[arg(long, value_parser = parse_size_once_height_first, conflicts_with = "config")]
     crop: Option<Size>,
     /// Output folder (an existing, non-empty one is refused unless --force).
     #[arg(long)]

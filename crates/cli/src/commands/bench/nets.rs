@@ -8,12 +8,13 @@ use indicatif::{ProgressBar, ProgressStyle};
 use tcod_nets::profile::bench::{time_network, NetProfile};
 use tcod_nets::{compiled_devices, NetKind};
 
-use crate::commands::args::{device_arg, parse_size, Size};
+use crate::commands::args::{device_arg, parse_size_once_height_first, Size};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Input size WIDTHxHEIGHT.
-    #[arg(long, default_value = "512x512", value_parser = parse_size)]
+    /// Input size WIDTHxHEIGHT. A portrait size is written width=W,height=H (this command read
+    /// HEIGHTxWIDTH before).
+    #[arg(long, default_value = "512x512", value_parser = parse_size_once_height_first)]
     size: Size,
     /// Timed passes per network and device (after one untimed warm-up pass); the median is
     /// reported.

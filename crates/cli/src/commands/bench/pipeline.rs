@@ -12,12 +12,13 @@ use tcod_fusion::bundle::load_bundle;
 use tcod_fusion::{fuse_frames, FusionConfig, InputFrame, OnlineFuser, StepTimings};
 use tcod_nets::{NormKind, SpatialFusionNet, TemporalFusionNet};
 
-use crate::commands::args::{device_arg, parse_size, Size};
+use crate::commands::args::{device_arg, parse_size_once_height_first, Size};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Frame size WIDTHxHEIGHT (the release evaluates ScanNet at 648x484).
-    #[arg(long, default_value = "648x484", value_parser = parse_size)]
+    /// Frame size WIDTHxHEIGHT (the release evaluates ScanNet at 648x484). A portrait size is
+    /// written width=W,height=H (this command read HEIGHTxWIDTH before).
+    #[arg(long, default_value = "648x484", value_parser = parse_size_once_height_first)]
     size: Size,
     /// Frames to fuse; the first (no prior to render) is not timed.
     #[arg(long, default_value_t = 4)]

@@ -15,18 +15,20 @@ use tcod_train::samples::SampleGenerator;
 use tcod_train::sources::sequence::{FrameCache, NativeSource, SequenceSource};
 use tcod_train::Recipe;
 
-use crate::commands::args::{parse_size, Size};
+use crate::commands::args::{parse_size_once_height_first, Size};
 
 /// The stated target at 500×500 crops of 960×540 frames, with augmentation (issue 10).
 const TARGET_SAMPLES_PER_S: f64 = 50.0;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Crop size WIDTHxHEIGHT.
-    #[arg(long, default_value = "500x500", value_parser = parse_size)]
+    /// Crop size WIDTHxHEIGHT. A portrait size is written width=W,height=H (this command read
+    /// HEIGHTxWIDTH before).
+    #[arg(long, default_value = "500x500", value_parser = parse_size_once_height_first)]
     size: Size,
-    /// Frame size WIDTHxHEIGHT of the generated sequence (FlyingThings3D's is 960x540).
-    #[arg(long, default_value = "960x540", value_parser = parse_size)]
+    /// Frame size WIDTHxHEIGHT of the generated sequence (FlyingThings3D's is 960x540). A portrait
+    /// size is written width=W,height=H (this command read HEIGHTxWIDTH before).
+    #[arg(long, default_value = "960x540", value_parser = parse_size_once_height_first)]
     frame: Size,
     /// Frames of the generated sequence.
     #[arg(long, default_value_t = 12)]

@@ -13,7 +13,7 @@ use tcod_train::bench::{
 };
 use tcod_train::recipe::Network;
 
-use crate::commands::args::{device_arg, parse_size, Size};
+use crate::commands::args::{device_arg, parse_size_once_height_first, Size};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -23,8 +23,9 @@ pub struct Args {
     /// Samples per batch.
     #[arg(long, default_value_t = 4)]
     batch: usize,
-    /// Crop size WIDTHxHEIGHT (any size: the steps pad to multiples of 16 internally).
-    #[arg(long, default_value = "128x128", value_parser = parse_size)]
+    /// Crop size WIDTHxHEIGHT (any size: the steps pad to multiples of 16 internally). A portrait
+    /// size is written width=W,height=H (this command read HEIGHTxWIDTH before).
+    #[arg(long, default_value = "128x128", value_parser = parse_size_once_height_first)]
     size: Size,
     /// Device to train on (its autodiff version is used): flex, ndarray, wgpu, cuda[:N]
     /// (wgpu and cuda need the cargo features of the same name).
