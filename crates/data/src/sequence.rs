@@ -453,10 +453,7 @@ impl Sequence {
                 needed.extend(self.flow_path(i));
             }
             if let Some(missing) = needed.into_iter().find(|p| !p.is_file()) {
-                return Err(DataError::io(
-                    missing,
-                    std::io::Error::new(std::io::ErrorKind::NotFound, "frame file is missing"),
-                ));
+                return Err(crate::datasets::missing_file(&missing, "frame file"));
             }
         }
         Ok(())
@@ -467,7 +464,11 @@ impl Sequence {
 fn detect_depth_format(folder: &Path, name: &str) -> Result<DepthFormat, DataError> {
     let found: Vec<DepthFormat> = DepthFormat::ALL
         .into_iter()
-        .filter(|f| folder.join(format!("{name}.{}", f.extension())).is_file())
+        // Any entry under the name counts, so a link to a device is read and refused as
+        // such rather than called absent.
+        .filter(|f| {
+            std::fs::symlink_metadata(folder.join(format!("{name}.{}", f.extension()))).is_ok()
+        })
         .collect();
     match found.as_slice() {
         [format] => Ok(*format),

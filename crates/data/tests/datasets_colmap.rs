@@ -283,3 +283,73 @@ fn broken_models_missing_depth_and_wrong_sizes_are_errors_naming_the_file() {
         "{err}"
     );
 }
+
+/// A conversion never changes what was right: a model whose translations already share the
+/// depth maps' unit is estimated at ×1 within the estimate's noise, and keeps its own values.
+#[test]
+fn a_model_already_at_the_depth_maps_scale_keeps_its_translations() {
+    let truth = scene(5, 96, 64);
+    let dir = tempfile::tempdir().unwrap();
+    write_images_and_depth(dir.path(), &truth);
+    let model = dir.path().join("sparse/0");
+    write_text_model(&model, &truth, "PINHOLE", &camera_params(&truth));
+    // Rewritten in metres, as COLMAP leaves none of its images' POINTS2D lines behind here.
+    let images = tcod_data::datasets::colmap::read_images_text(&model.join("images.txt")).unwrap();
+    let mut text = String::new();
+    for image in &images {
+        let t = image.translation.map(|v| v / MODEL_SCALE);
+        let [w, x, y, z] = image.quaternion;
+        writeln!(
+            text,
+            "{} {w:.17e} {x:.17e} {y:.17e} {z:.17e} {:.17e} {:.17e} {:.17e} 1 {}",
+            image.id, t[0], t[1], t[2], image.name
+        )
+        .unwrap();
+    }
+    std::fs::write(model.join("images.txt"), text).unwrap();
+    let reader = Colmap::open(dir.path(), ColmapOptions::default()).unwrap();
+    let summary = reader.summary().to_string();
+    println!("{summary}");
+    assert_eq!(
+        reader.frame_count(),
+        5,
+        "every image, without POINTS2D lines"
+    );
+    assert_eq!(reader.scale(), 1.0, "{summary}");
+    assert!(
+        summary.contains("scale estimate ×") && summary.contains("the model's scale is kept"),
+        "the estimate, its confidence and the decision are printed: {summary}"
+    );
+    for i in 0..5 {
+        let written = truth.frames[i].pose.translation();
+        let read = reader.pose(i).translation();
+        assert!(
+            (written - read).norm() < 1e-12,
+            "frame {i}: {read} for {written}"
+        );
+    }
+}
+
+/// A model at an arbitrary scale is corrected, and the summary says so with the confidence.
+#[test]
+fn a_model_at_another_scale_is_corrected_and_the_summary_says_by_how_much_and_how_sure() {
+    let truth = scene(5, 96, 64);
+    let dir = tempfile::tempdir().unwrap();
+    write_images_and_depth(dir.path(), &truth);
+    write_text_model(
+        &dir.path().join("sparse/0"),
+        &truth,
+        "PINHOLE",
+        &camera_params(&truth),
+    );
+    let reader = Colmap::open(dir.path(), ColmapOptions::default()).unwrap();
+    let summary = reader.summary().to_string();
+    assert!(
+        (reader.scale() * MODEL_SCALE - 1.0).abs() < 1e-2,
+        "{summary}"
+    );
+    assert!(
+        summary.contains("applied to the translations") && summary.contains("pairs' own estimates"),
+        "{summary}"
+    );
+}

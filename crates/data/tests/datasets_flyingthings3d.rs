@@ -247,3 +247,62 @@ fn missing_files_bad_scene_names_and_broken_camera_data_are_errors_naming_the_fi
     let err = FlyingThings3D::open(dir.path(), "TRAIN/A/0000", options(focal)).unwrap_err();
     assert!(err.to_string().contains("\"one\" is not a number"), "{err}");
 }
+
+/// FlyingThings3D is known to miss frames: one left out is named in `dropped`, and since the
+/// frames are then not consecutive, no frame's flow is paired with a frame that is not its
+/// neighbour (the flow is left out, saying why).
+#[test]
+fn a_frame_without_its_image_is_named_and_flow_is_never_paired_across_the_gap() {
+    let truth = scene(5, 64, 48);
+    let focal = truth.intrinsics.fx;
+    let dir = tempfile::tempdir().unwrap();
+    write_scene(
+        dir.path(),
+        &truth,
+        PoseConvention::CameraToWorldBlender,
+        focal,
+    );
+    let missing = FIRST_FRAME + 2;
+    std::fs::remove_file(dir.path().join(format!(
+        "frames_cleanpass/TRAIN/A/0000/left/{missing:04}.png"
+    )))
+    .unwrap();
+    let reader = FlyingThings3D::open(dir.path(), "TRAIN/A/0000", options(focal)).unwrap();
+    let summary = reader.summary();
+    assert_eq!(reader.frame_count(), 4);
+    assert_eq!(summary.dropped.len(), 1, "{summary}");
+    assert!(
+        summary.dropped[0].starts_with(&format!("{missing:04}")),
+        "{summary}"
+    );
+    assert!(!summary.has_flow, "{summary}");
+    assert!(
+        summary
+            .warnings
+            .iter()
+            .any(|w| w.contains("not consecutive")),
+        "{summary}"
+    );
+    for i in 0..4 {
+        assert!(reader.read_frame(i).unwrap().flow.is_none(), "frame {i}");
+    }
+}
+
+/// The data set's own convention is kept unless another is clearly more consistent; the
+/// decision names both errors.
+#[test]
+fn the_data_sets_own_convention_is_kept_when_the_depth_confirms_it() {
+    let truth = scene(5, 64, 48);
+    let focal = truth.intrinsics.fx;
+    let dir = tempfile::tempdir().unwrap();
+    write_scene(
+        dir.path(),
+        &truth,
+        PoseConvention::CameraToWorldBlender,
+        focal,
+    );
+    let reader = FlyingThings3D::open(dir.path(), "TRAIN/A/0000", options(focal)).unwrap();
+    assert_eq!(reader.convention(), PoseConvention::CameraToWorldBlender);
+    let notes = reader.summary().notes.join("\n");
+    assert!(notes.contains("the data set's own convention"), "{notes}");
+}

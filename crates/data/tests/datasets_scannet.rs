@@ -75,11 +75,15 @@ fn an_export_reads_back_and_frames_with_infinite_poses_are_skipped_by_name() {
     .unwrap();
     let reader = ScanNet::open(dir.path(), ScanNetOptions::default()).unwrap();
     println!("{}", reader.summary());
-    let warnings = reader.summary().warnings.join("\n");
-    assert!(
-        warnings.contains("skipped 1 frame") && warnings.contains("11"),
-        "{warnings}"
+    assert_eq!(
+        reader.summary().dropped,
+        ["11 (pose/11.txt is not finite)"],
+        "every frame left out is named"
     );
+    assert!(reader
+        .summary()
+        .to_string()
+        .contains("1 frame(s) left out: 11"));
     assert_eq!(reader.frame_count(), 11);
     // Numeric order: 10 comes after 9.
     assert_eq!((reader.frame_name(9), reader.frame_name(10)), ("9", "10"));

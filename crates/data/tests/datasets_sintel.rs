@@ -122,3 +122,53 @@ fn missing_and_broken_files_are_errors_naming_them() {
     let err = Sintel::open(dir.path(), "cave_2", Pass::Final, Camera::Left).unwrap_err();
     assert!(err.to_string().contains("frame_0001.flo"), "{err}");
 }
+
+/// No frame is dropped silently: a gap in the numbering is the missing image, named; a file
+/// that is a link to a device is called that, not missing; a missing flow between frames is
+/// named; the last frame has no flow even when a file is there (it would point past the end).
+#[test]
+fn gaps_special_files_and_missing_flow_are_errors_naming_the_file() {
+    let truth = scene(4, 64, 48);
+    let dir = tempfile::tempdir().unwrap();
+    write_scene(dir.path(), "bamboo_1", &truth);
+    let training = dir.path().join("training");
+    let open = || Sintel::open(dir.path(), "bamboo_1", Pass::Final, Camera::Left);
+
+    let image = training.join("final/bamboo_1/frame_0002.png");
+    let kept = std::fs::read(&image).unwrap();
+    std::fs::remove_file(&image).unwrap();
+    let err = open().unwrap_err().to_string();
+    assert!(
+        err.contains("frame_0002.png") && err.contains("missing"),
+        "{err}"
+    );
+    std::fs::write(&image, kept).unwrap();
+
+    let depth = training.join("depth/bamboo_1/frame_0001.dpt");
+    std::fs::remove_file(&depth).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", &depth).unwrap();
+    let err = open().unwrap_err().to_string();
+    assert!(
+        err.contains("frame_0001.dpt")
+            && err.contains("not a regular file")
+            && !err.contains("is missing"),
+        "{err}"
+    );
+    std::fs::remove_file(&depth).unwrap();
+    write_dpt(&depth, &truth.frames[0].depth).unwrap();
+
+    let flow = training.join("flow/bamboo_1/frame_0002.flo");
+    std::fs::remove_file(&flow).unwrap();
+    let err = open().unwrap_err().to_string();
+    assert!(err.contains("frame_0002.flo"), "{err}");
+    write_flo(&flow, truth.frames[1].flow.as_ref().unwrap()).unwrap();
+
+    write_flo(
+        training.join("flow/bamboo_1/frame_0004.flo"),
+        truth.frames[0].flow.as_ref().unwrap(),
+    )
+    .unwrap();
+    let reader = open().unwrap();
+    assert!(reader.read_frame(3).unwrap().flow.is_none());
+    assert!(reader.read_frame(2).unwrap().flow.is_some());
+}

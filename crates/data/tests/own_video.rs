@@ -119,11 +119,12 @@ fn a_tum_copy_converts_back_to_the_original_poses() {
     let reader = Tum::open(&tum_dir, TumOptions::new(*sequence.intrinsics())).unwrap();
     // Frame 3 has no pose: left out and named; the repeated rgb.txt line counted.
     assert_eq!(reader.frame_count(), FRAMES - 1);
-    let warnings = reader.summary().warnings.join("\n");
+    let dropped = reader.summary().dropped.join("\n");
     assert!(
-        warnings.contains("1000.100000") && warnings.contains("no pose"),
-        "{warnings}"
+        dropped.contains("1000.100000") && dropped.contains("no pose"),
+        "{dropped}"
     );
+    let warnings = reader.summary().warnings.join("\n");
     assert!(
         warnings.contains("1 repeated timestamps in the colour list"),
         "{warnings}"

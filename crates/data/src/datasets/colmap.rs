@@ -26,14 +26,16 @@
 //! against the images), for [`Colmap::sparse_points`].
 //!
 //! **Scale.** A COLMAP model has an arbitrary scale. With [`ColmapOptions::align_scale`] (the
-//! default) the camera translations are multiplied by the factor that makes the depth maps of
-//! the first frames most consistent under reprojection (ground truth when given, else the
-//! estimated depth), so poses and depth share the depth maps' (metric) unit and `tcod check`
-//! passes.
+//! default) the factor that makes the depth maps of the first frames most consistent under
+//! reprojection (ground truth when given, else the estimated depth) is estimated, with its
+//! confidence from the spread of each frame pair's own estimate; the summary says both and what
+//! the factor would change. The translations are multiplied by it only when it lowers the error
+//! and lies beyond its own noise ([`super::consistency::ScaleEstimate::improves`]); a model already in the depth
+//! maps' unit keeps its values.
 
 use super::colmap_binary::{read_file, Binary};
 use super::colmap_points::{check_tracks, find_points_file, read_points, ColmapPoint};
-use super::consistency::{best_translation_scale, leading_pairs, median_error, scale_translations};
+use super::consistency::{estimate_translation_scale, leading_pairs, scale_translations};
 use super::estimated::{DepthEncoding, EstimatedFolder};
 use super::{
     check_size, require_dir, DatasetFrame, DatasetReader, DatasetSummary, ReaderFrame, ReaderHeader,
@@ -237,61 +239,128 @@ pub fn read_cameras_text(path: &Path) -> Result<BTreeMap<u32, ColmapCamera>, Dat
                 params.len()
             )));
         }
-        cameras.insert(
+        let camera = ColmapCamera {
             id,
-            ColmapCamera {
-                id,
-                model,
-                width,
-                height,
-                params,
-            },
-        );
+            model,
+            width,
+            height,
+            params,
+        };
+        if cameras.insert(id, camera).is_some() {
+            return Err(bad(&format!("CAMERA_ID {id} appears twice")));
+        }
+    }
+    if let Some(stated) = super::text::stated_count(&text, "cameras") {
+        if stated != cameras.len() {
+            return Err(DataError::invalid(
+                path,
+                format!(
+                    "its header says {stated} cameras, but {} camera lines were read",
+                    cameras.len()
+                ),
+            ));
+        }
     }
     Ok(cameras)
 }
 
-/// Two lines per image: `IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME`, then the 2-D points
-/// (ignored; possibly empty).
+/// `images.txt` as COLMAP and other tools write it. COLMAP writes two lines per image, `IMAGE_ID
+/// QW QX QY QZ TX TY TZ CAMERA_ID NAME` and then its 2-D points `X Y POINT3D_ID …` (an empty line
+/// for an image without points); other writers leave the empty points lines out, and people add
+/// comments and blank lines. So each line is read for what it is rather than for where it
+/// stands: the line after an image is its points line when it is blank or holds only
+/// `X Y POINT3D_ID` triples of numbers; anything else is the next image. When COLMAP's header
+/// comment states `Number of images: N`, exactly N must be read, so no image goes missing
+/// unnoticed.
 pub fn read_images_text(path: &Path) -> Result<Vec<ColmapImage>, DataError> {
     let text = super::text::read_text(path)?;
-    let mut images = Vec::new();
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim_start().starts_with('#'));
-    while let Some((i, line)) = lines.next() {
+    let mut images: Vec<ColmapImage> = Vec::new();
+    // Whether the previous content line was an image whose points line has not come yet.
+    let mut awaiting_points = false;
+    for (i, line) in text.lines().enumerate() {
         let line_number = i + 1;
-        if line.trim().is_empty() {
+        let trimmed = line.trim();
+        if trimmed.starts_with('#') {
             continue;
         }
-        let tokens: Vec<&str> = line.split_whitespace().collect();
-        let bad = |what: &str| DataError::invalid(path, format!("line {line_number}: {what}"));
-        if tokens.len() < 10 {
-            return Err(bad("expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME"));
+        if trimmed.is_empty() {
+            // The empty points line of the image before, or a blank line: nothing either way.
+            awaiting_points = false;
+            continue;
         }
-        let id: u32 = tokens[0]
-            .parse()
-            .map_err(|_| bad("IMAGE_ID is not an integer"))?;
-        let v = tokens[1..8]
-            .iter()
-            .map(|t| super::text::number(path, line_number, t))
-            .collect::<Result<Vec<f64>, _>>()?;
-        let camera_id: u32 = tokens[8]
-            .parse()
-            .map_err(|_| bad("CAMERA_ID is not an integer"))?;
-        images.push(ColmapImage {
-            id,
-            quaternion: [v[0], v[1], v[2], v[3]],
-            translation: [v[4], v[5], v[6]],
-            camera_id,
-            // Names may hold spaces: the rest of the line.
-            name: tokens[9..].join(" "),
-        });
-        // The POINTS2D line (may be empty).
-        lines.next();
+        let tokens: Vec<&str> = trimmed.split_whitespace().collect();
+        if is_points_line(&tokens) {
+            if !awaiting_points {
+                return Err(DataError::invalid(
+                    path,
+                    format!(
+                        "line {line_number}: a POINTS2D line (X Y POINT3D_ID triples) without an image line before it"
+                    ),
+                ));
+            }
+            awaiting_points = false;
+            continue;
+        }
+        images.push(image_line(path, line_number, &tokens)?);
+        awaiting_points = true;
+    }
+    if let Some(stated) = super::text::stated_count(&text, "images") {
+        if stated != images.len() {
+            return Err(DataError::invalid(
+                path,
+                format!(
+                    "its header says {stated} images, but {} image lines were read",
+                    images.len()
+                ),
+            ));
+        }
+    }
+    let mut ids = HashSet::new();
+    if let Some(twice) = images.iter().find(|image| !ids.insert(image.id)) {
+        return Err(DataError::invalid(
+            path,
+            format!("IMAGE_ID {} appears twice", twice.id),
+        ));
     }
     Ok(images)
+}
+
+/// Whether `tokens` are a POINTS2D line: `X Y POINT3D_ID` triples, coordinates numbers and the
+/// id an integer (-1 for none). An image line never is one: it has 9 numbers before its name,
+/// and its name is no number.
+fn is_points_line(tokens: &[&str]) -> bool {
+    tokens.len().is_multiple_of(3)
+        && tokens.chunks(3).all(|triple| {
+            triple[0].parse::<f64>().is_ok()
+                && triple[1].parse::<f64>().is_ok()
+                && triple[2].parse::<i64>().is_ok()
+        })
+}
+
+/// One `IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME` line.
+fn image_line(path: &Path, line_number: usize, tokens: &[&str]) -> Result<ColmapImage, DataError> {
+    let bad = |what: &str| DataError::invalid(path, format!("line {line_number}: {what}"));
+    if tokens.len() < 10 {
+        return Err(bad("expected IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME"));
+    }
+    let id: u32 = tokens[0]
+        .parse()
+        .map_err(|_| bad("IMAGE_ID is not an integer"))?;
+    let v = tokens[1..8]
+        .iter()
+        .map(|t| super::text::number(path, line_number, t))
+        .collect::<Result<Vec<f64>, _>>()?;
+    let camera_id: u32 = tokens[8]
+        .parse()
+        .map_err(|_| bad("CAMERA_ID is not an integer"))?;
+    Ok(ColmapImage {
+        id,
+        quaternion: [v[0], v[1], v[2], v[3]],
+        translation: [v[4], v[5], v[6]],
+        camera_id,
+        // Names may hold spaces: the rest of the line.
+        name: tokens[9..].join(" "),
+    })
 }
 
 /// `cameras.bin`: u64 count; per camera i32 id, i32 model id, u64 width, u64 height, f64 params.
@@ -678,6 +747,7 @@ impl Colmap {
                 ),
             }],
             warnings: Vec::new(),
+            dropped: Vec::new(),
         };
         if let Some(gt) = &gt {
             let missing = gt.missing(&frame_names);
@@ -725,16 +795,36 @@ impl Colmap {
                 .map(|f| f.pose)
                 .collect();
             let pairs = leading_pairs(used);
-            let before = median_error(&maps, &poses, &intrinsics, &pairs);
-            match best_translation_scale(&maps, &poses, &intrinsics, &pairs) {
-                Some((scale, error)) => {
-                    reader.scale = scale;
-                    summary.notes.push(format!(
-                        "scale alignment: translations ×{scale:.6} (median reprojection error of the first {used} frames' {} {} at scale 1, {:.3}% after)",
-                        if reader.gt.is_some() { "ground truth" } else { "depth" },
-                        before.map_or("n/a".into(), |e| format!("{:.3}%", e * 100.0)),
-                        error * 100.0
-                    ));
+            let source = if reader.gt.is_some() {
+                "ground truth"
+            } else {
+                "depth"
+            };
+            let percent = |e: f64| format!("{:.3}%", e * 100.0);
+            match estimate_translation_scale(&maps, &poses, &intrinsics, &pairs) {
+                Some(estimate) => {
+                    let confidence = match estimate.log_noise {
+                        Some(noise) => format!(
+                            "±{:.2}% (spread of {} pairs' own estimates)",
+                            (10f64.powf(noise) - 1.0) * 100.0,
+                            estimate.pairs
+                        ),
+                        None => "unknown (fewer than two pairs estimate it)".into(),
+                    };
+                    let change = format!(
+                        "scale estimate ×{:.6} {confidence}: the median reprojection error of the first {used} frames' {source} would go from {} at the model's scale to {}",
+                        estimate.scale,
+                        estimate.error_before.map_or("n/a".into(), percent),
+                        percent(estimate.error_after)
+                    );
+                    if estimate.improves() {
+                        reader.scale = estimate.scale;
+                        summary.notes.push(format!("{change}; applied to the translations"));
+                    } else {
+                        summary.notes.push(format!(
+                            "{change}; not beyond the estimate's own noise, so the model's scale is kept"
+                        ));
+                    }
                 }
                 None => summary.warnings.push("scale alignment found no overlap between the first frames; the model's scale is kept".into()),
             }

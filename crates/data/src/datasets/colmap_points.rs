@@ -91,6 +91,17 @@ pub fn read_points_text(path: &Path) -> Result<Vec<ColmapPoint>, DataError> {
             track,
         });
     }
+    if let Some(stated) = super::text::stated_count(&text, "points") {
+        if stated != points.len() {
+            return Err(DataError::invalid(
+                path,
+                format!(
+                    "its header says {stated} points, but {} point lines were read",
+                    points.len()
+                ),
+            ));
+        }
+    }
     Ok(points)
 }
 

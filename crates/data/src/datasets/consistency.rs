@@ -204,6 +204,74 @@ pub fn best_translation_scale(
     Some((scale, median))
 }
 
+/// The smallest uncertainty granted a scale estimate, in log10 (a factor of 1.0023): below it
+/// a correction is never applied, as no depth map pins a scale that closely.
+pub const MIN_LOG_SCALE_NOISE: f64 = 1e-3;
+
+/// A scale estimated for the translations, with what it would change and how sure it is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScaleEstimate {
+    /// The most consistent factor, over all pairs at once.
+    pub scale: f64,
+    /// The median error at the data's own scale (1), `None` when nothing landed there.
+    pub error_before: Option<f64>,
+    /// The median error at `scale`.
+    pub error_after: f64,
+    /// The standard error of log10(`scale`), from the spread of the pairs' own estimates
+    /// (robust: 1.4826 × their median absolute deviation / √pairs), at least
+    /// [`MIN_LOG_SCALE_NOISE`]; `None` when fewer than two pairs could be estimated.
+    pub log_noise: Option<f64>,
+    /// The pairs that gave an estimate of their own.
+    pub pairs: usize,
+}
+
+impl ScaleEstimate {
+    /// Whether the estimate should replace the data's own scale: it must lie further from 1
+    /// than twice its own noise (when the pairs tell it), and lower the error clearly, by
+    /// [`CLEAR_RATIO`], as a model already in the depth's unit sits at the error floor of its
+    /// depth maps where a slightly different factor may score a hair better. Otherwise the data's
+    /// values are kept.
+    pub fn improves(&self) -> bool {
+        let clearly_lower = self
+            .error_before
+            .is_none_or(|before| CLEAR_RATIO * self.error_after < before);
+        let beyond_noise = self
+            .log_noise
+            .is_none_or(|noise| self.scale.log10().abs() > 2.0 * noise);
+        clearly_lower && beyond_noise
+    }
+}
+
+/// [`best_translation_scale`] over all `pairs`, with its confidence from each pair's own
+/// estimate and the error at the data's own scale; `None` when nothing lands.
+pub fn estimate_translation_scale(
+    depths: &[DepthMap],
+    poses: &[Pose],
+    intrinsics: &Intrinsics,
+    pairs: &[(usize, usize)],
+) -> Option<ScaleEstimate> {
+    let (scale, error_after) = best_translation_scale(depths, poses, intrinsics, pairs)?;
+    let logs: Vec<f64> = pairs
+        .iter()
+        .filter_map(|pair| best_translation_scale(depths, poses, intrinsics, &[*pair]))
+        .map(|(s, _)| s.log10())
+        .collect();
+    let log_noise = (logs.len() >= 2).then(|| {
+        let centre = scale.log10();
+        let mut deviations: Vec<f64> = logs.iter().map(|l| (l - centre).abs()).collect();
+        deviations.sort_by(f64::total_cmp);
+        let mad = deviations[deviations.len() / 2];
+        (1.4826 * mad / (logs.len() as f64).sqrt()).max(MIN_LOG_SCALE_NOISE)
+    });
+    Some(ScaleEstimate {
+        scale,
+        error_before: median_error(depths, poses, intrinsics, pairs),
+        error_after,
+        log_noise,
+        pairs: logs.len(),
+    })
+}
+
 /// Pairs of the first `frames` frames worth comparing: each with the next one and with the one
 /// two later (when they exist).
 pub fn leading_pairs(frames: usize) -> Vec<(usize, usize)> {

@@ -95,7 +95,8 @@ impl EstimatedFolder {
         let found: Vec<PathBuf> = ESTIMATED_EXTENSIONS
             .iter()
             .map(|ext| self.dir.join(format!("{name}.{ext}")))
-            .filter(|p| p.is_file())
+            // Any entry under the name: a link to a device is read and refused as such.
+            .filter(|p| std::fs::symlink_metadata(p).is_ok())
             .collect();
         match found.as_slice() {
             [one] => Ok(one.clone()),

@@ -14,13 +14,15 @@
 //! camera to world, nor the camera axes. Unless told, the reader decides by reprojection
 //! consistency: the ground-truth depth of the first frames is reprojected between them under
 //! each of the four readings (world-to-camera or camera-to-world × Blender or OpenCV axes), and
-//! the most consistent one is used. The summary gives every score and warns when the runner-up
-//! is less than 1.5 times worse (no clear winner).
+//! the most consistent one replaces the data set's own reading ([`DATA_SET_CONVENTION`]) only when
+//! its error is more than 1.5 times lower ([`CLEAR_RATIO`]), beyond what the test can tell apart;
+//! otherwise the data's convention is kept, with a warning naming the alternative. The summary
+//! gives every score, and warns when no reading is clearly best.
 
 use super::consistency::{choose, leading_pairs, CLEAR_RATIO};
 use super::sintel::{Camera, Pass};
 use super::{
-    check_size, missing_file, require_dir, DatasetFrame, DatasetReader, DatasetSummary,
+    check_size, require_dir, require_file, DatasetFrame, DatasetReader, DatasetSummary,
     ReaderFrame, ReaderHeader,
 };
 use crate::error::DataError;
@@ -41,6 +43,9 @@ pub const BASELINE: f64 = 1.0;
 /// The image size of the data set (the reader takes the size of the first image, and the
 /// principal point at its centre, so crops of the layout read too).
 pub const SIZE: (usize, usize) = (960, 540);
+/// The convention the data set's matrices are published in (Blender's `matrix_world`): kept
+/// unless the depth shows another reading clearly more consistent.
+pub const DATA_SET_CONVENTION: PoseConvention = PoseConvention::CameraToWorldBlender;
 /// Frames whose depth decides the pose convention.
 const CONVENTION_FRAMES: usize = 4;
 
@@ -288,32 +293,28 @@ impl FlyingThings3D {
             &format!("FlyingThings3D {} pass images", options.pass.name()),
         )?;
         require_dir(&disparity_dir, "FlyingThings3D disparity")?;
-        if !camera_file.is_file() {
-            return Err(missing_file(&camera_file, "the scene's camera data"));
-        }
+        require_file(&camera_file, "the scene's camera data")?;
         let cameras = parse_camera_data(&camera_file)?;
         let has_flow = flow_dir.is_dir();
 
         let mut frames = Vec::new();
+        let mut numbers = Vec::new();
         let mut matrices = Vec::new();
         let mut without_images = Vec::new();
         for (&n, (left, right)) in &cameras {
             let name = format!("{n:04}");
             let rgb = image_dir.join(format!("{name}.png"));
-            if !rgb.is_file() {
+            if std::fs::symlink_metadata(&rgb).is_err() {
                 without_images.push(name);
                 continue;
             }
+            require_file(&rgb, &format!("the image of frame {name}"))?;
             let disparity = disparity_dir.join(format!("{name}.pfm"));
-            if !disparity.is_file() {
-                return Err(missing_file(
-                    &disparity,
-                    &format!("the disparity of frame {name}"),
-                ));
-            }
+            require_file(&disparity, &format!("the disparity of frame {name}"))?;
             let flow = has_flow
                 .then(|| flow_dir.join(format!("OpticalFlowIntoFuture_{name}_{letter}.pfm")))
                 .filter(|p| p.is_file());
+            numbers.push(n);
             matrices.push(if options.camera == Camera::Left {
                 *left
             } else {
@@ -336,41 +337,63 @@ impl FlyingThings3D {
             ));
         }
         let mut warnings = Vec::new();
-        if !without_images.is_empty() {
-            warnings.push(format!(
-                "{} frame(s) of camera_data.txt have no image in {} and are left out: {}",
-                without_images.len(),
-                image_dir.display(),
-                without_images.join(", ")
-            ));
-        }
+        // Scenes of the published set miss frames at times: a known gap, each frame named.
+        let mut dropped: Vec<String> = without_images
+            .iter()
+            .map(|name| {
+                format!(
+                    "{name} (in camera_data.txt, no image in {})",
+                    image_dir.display()
+                )
+            })
+            .collect();
         let listed: std::collections::HashSet<&str> =
             frames.iter().map(|f| f.name.as_str()).collect();
-        let unlisted = std::fs::read_dir(&image_dir)
+        let mut unlisted: Vec<String> = std::fs::read_dir(&image_dir)
             .map_err(|e| DataError::io(&image_dir, e))?
             .filter_map(|e| e.ok())
-            .filter_map(|e| e.file_name().to_str().map(str::to_string))
+            .map(|e| e.file_name().to_string_lossy().into_owned())
             .filter(|n| n.ends_with(".png") && !listed.contains(n.trim_end_matches(".png")))
-            .count();
-        if unlisted > 0 {
-            warnings.push(format!(
-                "{unlisted} image(s) have no camera data and are left out"
-            ));
-        }
-        // Flow is kept only when every frame but the last has it.
+            .collect();
+        unlisted.sort();
+        dropped.extend(unlisted.iter().map(|n| {
+            format!(
+                "{} (an image without camera data)",
+                n.trim_end_matches(".png")
+            )
+        }));
+        // Flow is kept only when every frame but the last has it and each frame's successor
+        // is the next frame of the scene: flow into a frame that was left out must not be
+        // paired with the one after it.
         let flows = frames.iter().filter(|f| f.files.flow.is_some()).count();
-        let flow_complete = flows + 1 >= frames.len()
-            && frames[..frames.len() - 1]
-                .iter()
-                .all(|f| f.files.flow.is_some());
+        let gaps: Vec<String> = numbers
+            .windows(2)
+            .filter(|w| w[1] != w[0] + 1)
+            .map(|w| format!("{:04}→{:04}", w[0], w[1]))
+            .collect();
+        let flow_complete = frames[..frames.len() - 1]
+            .iter()
+            .all(|f| f.files.flow.is_some());
         if has_flow && !flow_complete {
             warnings.push(format!(
                 "optical flow is incomplete in {} ({flows} files) and is left out",
                 flow_dir.display()
             ));
+        } else if has_flow && !gaps.is_empty() {
+            warnings.push(format!(
+                "optical flow is left out: the frames are not consecutive ({}), so a frame's flow would point into one that is not its neighbour",
+                gaps.join(", ")
+            ));
         }
-        if !flow_complete {
-            frames.iter_mut().for_each(|f| f.files.flow = None);
+        let flow_kept = has_flow && flow_complete && gaps.is_empty();
+        for frame in &mut frames {
+            if !flow_kept {
+                frame.files.flow = None;
+            }
+        }
+        if let Some(last) = frames.last_mut() {
+            // Its flow points past the end of the sequence.
+            last.files.flow = None;
         }
         let size = crate::formats::rgb::image_dimensions(&frames[0].files.rgb)?;
         let (cx, cy) = ((size.0 as f64 - 1.0) / 2.0, (size.1 as f64 - 1.0) / 2.0);
@@ -386,8 +409,9 @@ impl FlyingThings3D {
             height: size.1,
             has_gt: true,
             has_depth: false,
-            has_flow: flow_complete && has_flow,
+            has_flow: flow_kept,
             warnings,
+            dropped,
             ..DatasetSummary::default()
         };
         let mut reader = Self {
@@ -500,18 +524,57 @@ impl FlyingThings3D {
                 )
             })
             .collect();
+        let own = DATA_SET_CONVENTION;
+        let error_of = |c: PoseConvention| {
+            choice
+                .scores
+                .iter()
+                .find(|(h, _)| *h == c)
+                .and_then(|(_, e)| *e)
+        };
         let best = choice.scores[choice.best].0;
-        self.header.summary.notes.push(format!(
-            "poses read as {} (median reprojection error of the first {used} frames' depth: {})",
-            best.describe(),
+        let (best_error, own_error) = (error_of(best), error_of(own));
+        let percent = |e: Option<f64>| e.map_or("n/a".into(), |e| format!("{:.3}%", e * 100.0));
+        // The data set's own reading is replaced only by one that beats it by more than the
+        // noise of the test, i.e. CLEAR_RATIO times lower error.
+        let beats_own = match (best_error, own_error) {
+            (Some(b), Some(o)) => CLEAR_RATIO * b < o,
+            (Some(_), None) => true,
+            _ => false,
+        };
+        let used_convention = if best == own || !beats_own { own } else { best };
+        let scored = format!(
+            "median reprojection error of the first {used} frames' depth: {}",
             scores.join("; ")
-        ));
+        );
+        if used_convention == best && best == own {
+            self.header.summary.notes.push(format!(
+                "poses read as {}, the data set's own convention, which the depth confirms ({scored})",
+                own.describe()
+            ));
+        } else if used_convention == best {
+            self.header.summary.notes.push(format!(
+                "poses read as {} instead of the data set's {}: {} against {}, more than {CLEAR_RATIO}x lower, so every pose is re-read ({scored})",
+                best.describe(),
+                own.describe(),
+                percent(best_error),
+                percent(own_error)
+            ));
+        } else {
+            self.header.summary.warnings.push(format!(
+                "reading the poses as {} would lower the error from {} to {}, not beyond the {CLEAR_RATIO}x the test can tell apart: the data set's own {} is kept (give the convention to choose another; {scored})",
+                best.describe(),
+                percent(own_error),
+                percent(best_error),
+                own.describe()
+            ));
+        }
         if !choice.clear {
             self.header.summary.warnings.push(format!(
                 "no pose convention is clearly best (the runner-up is within {CLEAR_RATIO}x of the best); the camera may barely move in the first frames"
             ));
         }
-        Ok(best)
+        Ok(used_convention)
     }
 }
 

@@ -67,6 +67,11 @@ pub struct DatasetSummary {
     pub notes: Vec<String>,
     /// Things that are missing or were skipped (named files or frames).
     pub warnings: Vec<String>,
+    /// Every frame of the data set the reader left out, by name, with why (a data set known to
+    /// have gaps: TUM's unmatched timestamps, ScanNet's invalid poses, FlyingThings3D's frames
+    /// without an image). Never silent: the summary names each one and a command that converts
+    /// the data exits with the warnings status.
+    pub dropped: Vec<String>,
 }
 
 impl std::fmt::Display for DatasetSummary {
@@ -88,6 +93,14 @@ impl std::fmt::Display for DatasetSummary {
         }
         for warning in &self.warnings {
             writeln!(f, "  warning: {warning}")?;
+        }
+        if !self.dropped.is_empty() {
+            writeln!(
+                f,
+                "  warning: {} frame(s) left out: {}",
+                self.dropped.len(),
+                self.dropped.join(", ")
+            )?;
         }
         Ok(())
     }
@@ -212,10 +225,31 @@ pub(crate) fn check_size<T>(
     Ok(image)
 }
 
-/// Error for a file a frame needs that is absent.
+/// Error for a file a frame needs that is not there as a regular file: absent ("is missing"),
+/// or something else under its name (a folder, a FIFO, a link to `/dev/zero`), said as such
+/// so nobody goes looking for a file that is in plain sight.
 pub(crate) fn missing_file(path: &Path, what: &str) -> DataError {
+    let reason = match std::fs::symlink_metadata(path) {
+        Err(_) => format!("{what} is missing"),
+        Ok(_) => match crate::formats::regular_file_length(path) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                format!("{what} is a link to nothing (dangling symbolic link)")
+            }
+            Err(e) => format!("{what} {e}"),
+            Ok(_) => format!("{what} is unreadable"),
+        },
+    };
     DataError::io(
         path,
-        std::io::Error::new(std::io::ErrorKind::NotFound, format!("{what} is missing")),
+        std::io::Error::new(std::io::ErrorKind::NotFound, reason),
     )
+}
+
+/// [`missing_file`] unless `path` is a regular file.
+pub(crate) fn require_file(path: &Path, what: &str) -> Result<(), DataError> {
+    if path.is_file() {
+        Ok(())
+    } else {
+        Err(missing_file(path, what))
+    }
 }

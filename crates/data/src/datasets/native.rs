@@ -44,7 +44,10 @@ impl NativeFolder {
             }
             let found: Vec<DepthFormat> = DepthFormat::ALL
                 .into_iter()
-                .filter(|f| path.join(format!("{first}.{}", f.extension())).is_file())
+                .filter(|f| {
+                    std::fs::symlink_metadata(path.join(format!("{first}.{}", f.extension())))
+                        .is_ok()
+                })
                 .collect();
             match found.as_slice() {
                 [one] => Ok(Some(*one)),
@@ -124,6 +127,9 @@ impl NativeFolder {
                 );
             }
         }
+        if self.has_flow && i + 1 < self.meta.frames.len() {
+            paths.push(self.dir.join(FLOW_DIR).join(format!("{name}.flo")));
+        }
         paths
     }
 }
@@ -169,13 +175,12 @@ impl DatasetSequence for NativeFolder {
                 })
                 .transpose()
         };
-        let flow = if self.has_flow {
+        // Forward flow points into the next frame: every frame but the last has it, and the
+        // last one's file (if any) would point past the end.
+        let flow = if self.has_flow && index + 1 < self.frame_count() {
             let path = self.dir.join(FLOW_DIR).join(format!("{name}.flo"));
-            if path.is_file() {
-                Some(check_size(&path, read_flo(&path)?, size)?)
-            } else {
-                None
-            }
+            super::require_file(&path, &format!("the flow of frame {name}"))?;
+            Some(check_size(&path, read_flo(&path)?, size)?)
         } else {
             None
         };

@@ -7,7 +7,7 @@
 //! SCENE/intrinsic/intrinsic_depth.txt   4×4 (K in the top-left 3×3) of the depth camera
 //! ```
 //! Frames are the numeric stems of `color/`, in numeric order. Frames whose pose has a
-//! non-finite entry are skipped with a warning naming them. Colour is resized to the depth
+//! non-finite entry are left out, each named in [`DatasetSummary::dropped`]. Colour is resized to the depth
 //! resolution (or a chosen size, depth then resized by nearest neighbour), and the depth
 //! intrinsics are scaled to it. The sensor depth is the ground truth and, by default, the
 //! estimated depth too.
@@ -15,7 +15,7 @@
 use super::resample::{resize_depth_nearest, resize_rgb8};
 use super::text::matrix4;
 use super::{
-    check_size, missing_file, require_dir, DatasetFrame, DatasetReader, DatasetSummary,
+    check_size, require_dir, require_file, DatasetFrame, DatasetReader, DatasetSummary,
     ReaderFrame, ReaderHeader,
 };
 use crate::error::DataError;
@@ -67,12 +67,20 @@ impl ScanNet {
             if !matches!(ext.to_ascii_lowercase().as_str(), "jpg" | "jpeg" | "png") {
                 continue;
             }
-            if let Some(n) = path
+            match path
                 .file_stem()
                 .and_then(|s| s.to_str())
                 .and_then(|s| s.parse().ok())
             {
-                numbered.push((n, path));
+                Some(n) => numbered.push((n, path)),
+                // An image among the frames that is none of them: refused rather than passed
+                // over, since it may be a frame under an unexpected name.
+                None => {
+                    return Err(DataError::invalid(
+                        &path,
+                        "is not a numbered frame (N.jpg); move it out of color/",
+                    ))
+                }
             }
         }
         numbered.sort();
@@ -84,21 +92,14 @@ impl ScanNet {
         }
 
         let mut frames = Vec::with_capacity(numbered.len());
-        let mut warnings = Vec::new();
         let mut skipped = Vec::new();
         for (n, color) in numbered {
             let name = n.to_string();
+            require_file(&color, &format!("the colour image of frame {name}"))?;
             let depth = dir.join("depth").join(format!("{name}.png"));
-            if !depth.is_file() {
-                return Err(missing_file(&depth, &format!("the depth of frame {name}")));
-            }
+            require_file(&depth, &format!("the depth of frame {name}"))?;
             let pose_path = dir.join("pose").join(format!("{name}.txt"));
-            if !pose_path.is_file() {
-                return Err(missing_file(
-                    &pose_path,
-                    &format!("the pose of frame {name}"),
-                ));
-            }
+            require_file(&pose_path, &format!("the pose of frame {name}"))?;
             let camera_to_world = matrix4(&pose_path)?;
             if camera_to_world.iter().any(|v| !v.is_finite()) {
                 skipped.push(name);
@@ -113,13 +114,12 @@ impl ScanNet {
                 files: Files { color, depth },
             });
         }
-        if !skipped.is_empty() {
-            warnings.push(format!(
-                "skipped {} frame(s) whose pose is not finite (pose/<N>.txt): {}",
-                skipped.len(),
-                skipped.join(", ")
-            ));
-        }
+        // ScanNet marks frames its tracking lost with -inf poses: a known gap, named frame by
+        // frame in `dropped`.
+        let dropped: Vec<String> = skipped
+            .iter()
+            .map(|name| format!("{name} (pose/{name}.txt is not finite)"))
+            .collect();
         let Some(first) = frames.first() else {
             return Err(DataError::invalid(dir, "no frame has a finite pose"));
         };
@@ -165,7 +165,8 @@ impl ScanNet {
             has_depth: true,
             has_flow: false,
             notes,
-            warnings,
+            warnings: Vec::new(),
+            dropped,
         };
         Ok(Self {
             header: ReaderHeader {

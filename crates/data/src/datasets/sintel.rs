@@ -11,8 +11,8 @@
 //! intrinsics change between frames is refused too (a native sequence has one camera).
 
 use super::{
-    check_size, missing_file, require_dir, DatasetFrame, DatasetReader, DatasetSummary,
-    ReaderFrame, ReaderHeader,
+    check_size, missing_file, require_dir, require_file, DatasetFrame, DatasetReader,
+    DatasetSummary, ReaderFrame, ReaderHeader,
 };
 use crate::error::DataError;
 use crate::formats::flo::read_flo;
@@ -157,19 +157,18 @@ impl Sintel {
         if names.is_empty() {
             return Err(DataError::invalid(&image_dir, "no frame_NNNN.png images"));
         }
+        require_consecutive(&image_dir, &names)?;
         let mut frames = Vec::with_capacity(names.len());
         let mut intrinsics: Option<Intrinsics> = None;
         let mut flow_missing = Vec::new();
         let last = names.len() - 1;
         for (i, name) in names.into_iter().enumerate() {
+            let rgb = image_dir.join(format!("{name}.png"));
+            require_file(&rgb, &format!("the image of frame {name}"))?;
             let depth = depth_dir.join(format!("{name}.dpt"));
-            if !depth.is_file() {
-                return Err(missing_file(&depth, &format!("the depth of frame {name}")));
-            }
+            require_file(&depth, &format!("the depth of frame {name}"))?;
             let cam = cam_dir.join(format!("{name}.cam"));
-            if !cam.is_file() {
-                return Err(missing_file(&cam, &format!("the camera of frame {name}")));
-            }
+            require_file(&cam, &format!("the camera of frame {name}"))?;
             let (k, pose) = read_cam(&cam)?;
             match intrinsics {
                 None => intrinsics = Some(k),
@@ -190,18 +189,18 @@ impl Sintel {
                     }
                 }
             }
-            let flow = has_flow
-                .then(|| flow_dir.join(format!("{name}.flo")))
-                .filter(|p| p.is_file());
-            if has_flow && flow.is_none() && i < last {
-                flow_missing.push(name.clone());
+            // Sintel has no flow out of the last frame; a file there would point past the end.
+            let flow = (has_flow && i < last).then(|| flow_dir.join(format!("{name}.flo")));
+            if let Some(path) = &flow {
+                if !path.is_file() {
+                    if std::fs::symlink_metadata(path).is_ok() {
+                        return Err(missing_file(path, &format!("the flow of frame {name}")));
+                    }
+                    flow_missing.push(name.clone());
+                }
             }
             frames.push(ReaderFrame {
-                files: Files {
-                    rgb: image_dir.join(format!("{name}.png")),
-                    depth,
-                    flow,
-                },
+                files: Files { rgb, depth, flow },
                 name,
                 pose,
             });
@@ -235,6 +234,7 @@ impl Sintel {
             has_flow,
             notes: vec!["poses: the .cam extrinsic N, world-to-camera in OpenCV axes".into()],
             warnings,
+            dropped: Vec::new(),
         };
         Ok(Self {
             header: ReaderHeader {
@@ -245,6 +245,42 @@ impl Sintel {
             },
         })
     }
+}
+
+/// Fails naming the first absent image unless the frames `frame_NNNN` run without a gap:
+/// Sintel publishes every frame of a scene, and a frame left out would silently pair the flow
+/// of its predecessor (which points into it) with its successor.
+fn require_consecutive(image_dir: &Path, names: &[String]) -> Result<(), DataError> {
+    let number = |name: &str| {
+        name.strip_prefix("frame_")
+            .and_then(|n| n.parse::<u64>().ok())
+    };
+    for pair in names.windows(2) {
+        let (Some(a), Some(b)) = (number(&pair[0]), number(&pair[1])) else {
+            let odd = if number(&pair[0]).is_none() {
+                &pair[0]
+            } else {
+                &pair[1]
+            };
+            return Err(DataError::invalid(
+                image_dir.join(format!("{odd}.png")),
+                "is not named frame_NNNN.png with a frame number",
+            ));
+        };
+        if b != a + 1 {
+            let width = pair[0].len() - "frame_".len();
+            return Err(missing_file(
+                &image_dir.join(format!("frame_{:0width$}.png", a + 1)),
+                &format!(
+                    "the image of frame {} (between {} and {})",
+                    a + 1,
+                    pair[0],
+                    pair[1]
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 impl DatasetReader for Sintel {

@@ -4,9 +4,29 @@ use crate::error::DataError;
 use nalgebra::Matrix4;
 use std::path::Path;
 
-/// The whole file as text; errors name it.
+/// The whole file as text, bounded like every metadata file (a link to `/dev/zero` or a FIFO
+/// is refused, not read forever); errors name it.
 pub(crate) fn read_text(path: &Path) -> Result<String, DataError> {
-    std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))
+    crate::formats::read_text_bounded(path, crate::formats::MAX_TEXT_FILE_BYTES)
+        .map_err(|e| DataError::io(path, e))
+}
+
+/// The count a COLMAP header comment states, e.g. 2 of `# Number of images: 2, mean
+/// observations per image: 0` for `what` = `images`; `None` when no comment says.
+pub(crate) fn stated_count(text: &str, what: &str) -> Option<usize> {
+    let key = format!("Number of {what}:");
+    text.lines()
+        .map(str::trim_start)
+        .filter(|line| line.starts_with('#'))
+        .find_map(|line| {
+            let after = &line[line.find(&key)? + key.len()..];
+            let digits: String = after
+                .trim_start()
+                .chars()
+                .take_while(char::is_ascii_digit)
+                .collect();
+            digits.parse().ok()
+        })
 }
 
 /// Parses one number; the error names the file, the line (1-based) and the token.

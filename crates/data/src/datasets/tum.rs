@@ -356,37 +356,22 @@ impl Tum {
                 format!("depth = PNG value / {} m; it is the ground truth and, by default, the estimate", options.depth_factor),
             ],
             warnings: Vec::new(),
+            dropped: Vec::new(),
         };
-        let name_list = |names: &[String]| {
-            let shown: Vec<&str> = names.iter().take(10).map(String::as_str).collect();
-            let more = names.len().saturating_sub(10);
+        // TUM's colour, depth and pose streams run on their own clocks, so unmatched frames
+        // are a known gap: each is named in `dropped`, with why.
+        let tolerance = options.tolerance;
+        summary.dropped.extend(
+            no_depth
+                .iter()
+                .map(|name| format!("{name} (no depth map within {tolerance} s)")),
+        );
+        summary.dropped.extend(no_pose.iter().map(|name| {
             format!(
-                "{}{}",
-                shown.join(", "),
-                if more > 0 {
-                    format!(" and {more} more")
-                } else {
-                    String::new()
-                }
+                "{name} (no pose within {tolerance} s in {})",
+                trajectory_path.display()
             )
-        };
-        if !no_depth.is_empty() {
-            summary.warnings.push(format!(
-                "{} colour frames have no depth map within {} s and are left out: {}",
-                no_depth.len(),
-                options.tolerance,
-                name_list(&no_depth)
-            ));
-        }
-        if !no_pose.is_empty() {
-            summary.warnings.push(format!(
-                "{} colour frames have no pose within {} s in {} and are left out: {}",
-                no_pose.len(),
-                options.tolerance,
-                trajectory_path.display(),
-                name_list(&no_pose)
-            ));
-        }
+        }));
         for (what, count) in [
             ("colour list", rgb.duplicates),
             ("depth list", depth.duplicates),
