@@ -7,6 +7,7 @@
 #![allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
 
 mod commands;
+mod pipes;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -65,14 +66,17 @@ pub(crate) const EXIT_ERROR: u8 = 1;
 pub(crate) const EXIT_WARNINGS: u8 = 3;
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
-    match dispatch(cli.command) {
-        Ok(code) => code,
-        Err(error) => {
-            eprintln!("error: {}", error_message(&error));
-            ExitCode::from(EXIT_ERROR)
+    // Every command under the one rule for closed pipes (see pipes.rs): `| head` exits 0.
+    pipes::run(|| {
+        let cli = Cli::parse();
+        match dispatch(cli.command) {
+            Ok(code) => code,
+            Err(error) => {
+                eprintln!("error: {}", error_message(&error));
+                ExitCode::from(EXIT_ERROR)
+            }
         }
-    }
+    })
 }
 
 /// The error and its causes, joined by ": ", leaving out a cause whose text the message before

@@ -46,7 +46,54 @@ pub fn parse_size(text: &str) -> Result<Size, String> {
 }
 
 /// The device called `name`, with the list of compiled devices in the error.
+/// The most sequences, frames or other items one argument may count: far beyond any real job,
+/// but a bound, so a product of counts cannot overflow or size an endless loop.
+pub const MAX_COUNT: usize = 1_000_000;
+
+/// Fails unless `value` (of argument `what`) lies in `1..=max`, saying what was asked and the
+/// bounds.
+pub fn bounded_count(what: &str, value: usize, max: usize) -> anyhow::Result<usize> {
+    anyhow::ensure!(
+        (1..=max).contains(&value),
+        "{what} {value}: must be between 1 and {max}"
+    );
+    Ok(value)
+}
+
+/// The memory this machine has free now (Linux's `MemAvailable`), or `None` where unknown.
+pub fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib.saturating_mul(1024))
+}
+
+/// Fails when `bytes`, what `asked` (e.g. `--size 60000x60000`) implies, exceed the memory
+/// free now, saying both; passes where the free memory is unknown.
+pub fn require_memory(asked: &str, bytes: u64) -> anyhow::Result<()> {
+    let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+    if let Some(free) = available_memory() {
+        anyhow::ensure!(
+            bytes <= free,
+            "{asked} needs about {:.1} GiB of memory, but {:.1} GiB are free on this machine; ask for less",
+            gib(bytes),
+            gib(free)
+        );
+    }
+    Ok(())
+}
+
 pub fn device_arg(name: &str) -> anyhow::Result<Device> {
+    // Only CUDA numbers its devices; an index on another backend (`flex:99`) would silently
+    // name the one device there is.
+    if let Some((base, index)) = name.trim().split_once(':') {
+        let base = base.to_ascii_lowercase();
+        if base != "cuda" && index.trim() != "0" {
+            anyhow::bail!(
+                "device {name:?}: {base} has one device and no index (only cuda takes one, e.g. cuda:1); write {base}"
+            );
+        }
+    }
     let device = device_by_name(name).with_context(|| {
         format!(
             "choosing the device (this build has: {})",

@@ -149,7 +149,7 @@ fits the sparse points it observes (the COLMAP model's points3D tracks, or --poi
 coordinates: points3D.{txt,bin}, .ply or `X Y Z` lines, projected into every frame); no ground truth\n\
 is read. Frames with fewer than --min-points are named and kept unscaled or dropped (--below-min);\n\
 --smooth N takes a moving median over ±N frames. The fits and residuals go to SEQ/sparse_alignment.json.\n\n\
-Exit status: 0 when written and the check has no warnings, 3 when written with warnings, 1 on an error.";
+Exit status: 0 when written and the check has no warnings, 3 when written with warnings or with frames of the data set left out (each named), 1 on an error.";
 
 /// Arguments of `tcod convert`.
 #[derive(clap::Args)]
@@ -449,6 +449,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         )
     })?;
     eprint!("{}", reader.summary());
+    // Frames of a data set known to have gaps: named by the summary, and they make the exit
+    // status the warnings one, so no script takes a shortened sequence for the whole.
+    let dropped = reader.summary().dropped.clone();
     // The matcher's maps live in a temporary folder until the sequence is written.
     let mut _sgm_scratch = None;
     let estimated = match (args.estimator, args.from) {
@@ -581,7 +584,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         })
         .collect();
     println!("            (poses reinterpreted: {})", others.join(", "));
-    if report.warnings.is_empty() {
+    if !dropped.is_empty() {
+        println!(
+            "warning     {} frame(s) of the data set left out: {}",
+            dropped.len(),
+            dropped.join(", ")
+        );
+    }
+    if report.warnings.is_empty() && dropped.is_empty() {
         println!("warnings    none");
         Ok(ExitCode::SUCCESS)
     } else {

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 
 use anyhow::{bail, Context};
 
-use crate::commands::args::{device_arg, parse_size, Size};
+use crate::commands::args::{device_arg, parse_size, require_memory, Size};
 use crate::commands::output::{refuse_aliasing, StagedOutput};
 use tcod_nets::complexity::complexity;
 use tcod_nets::weights::{read_tensor_file, write_tensor_file, HostTensor};
@@ -106,6 +106,11 @@ pub fn run(command: ModelCommand) -> anyhow::Result<ExitCode> {
 
 fn summary(args: SummaryArgs) -> anyhow::Result<ExitCode> {
     let Size { width, height } = args.size;
+    // The networks' activations: a few hundred float planes of the input size at most.
+    require_memory(
+        &format!("--size {}", args.size),
+        (width * height * 4 * 256) as u64,
+    )?;
     let figures = complexity(args.net, height, width);
     // The count of the real module, so the summary cannot drift from the network.
     let device = Device::flex();

@@ -1,19 +1,65 @@
-//! The one rule of every command that writes a folder: an existing output is refused unless
-//! `--force`, an output never lies in (or holds, or is) an input, and results are written into
-//! a temporary folder beside the output that is renamed into place only when the work is done,
-//! so a failed run leaves no half-written results (and no mixture with an earlier run's).
+//! The one rule of every command that writes a folder: one writer per output (an OS lock on the
+//! output, taken before anything else, so a second command meeting it fails at once naming the
+//! first's PID), an existing output is refused unless `--force`, an output never lies in (or
+//! holds, or is) an input, and results are written into a temporary folder beside the output
+//! that is renamed into place only when the work is done, so a failed run leaves no
+//! half-written results (and no mixture with an earlier run's). Temporary folders that killed
+//! writers left behind are removed by the next writer of the same output, which says so.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
+use tcod_data::formats::{remove_stale_staging, staging_name, OutputLock};
 
 /// A folder being written: `dir()` while working, [`StagedOutput::commit`] at the end. Dropped
-/// without committing (an error on the way), it removes what it wrote.
+/// without committing (an error on the way), it removes what it wrote. It holds the output's
+/// lock from `begin` until it is committed or dropped.
 #[derive(Debug)]
 pub struct StagedOutput {
     target: PathBuf,
     staging: PathBuf,
     committed: bool,
+    /// Released after `Drop` has removed an uncommitted staging folder (fields drop last).
+    _lock: OutputLock,
+}
+
+/// Creates `folder` and its missing parents, naming the file that stands where a folder must be
+/// (rather than the bare "File exists (os error 17)").
+pub fn create_folder(folder: &Path, what: &str) -> anyhow::Result<()> {
+    let mut ancestor = Some(folder);
+    while let Some(path) = ancestor {
+        if let Ok(metadata) = std::fs::metadata(path) {
+            if !metadata.is_dir() {
+                bail!(
+                    "{what}: {} is a file, not a folder; remove it or choose another place",
+                    path.display()
+                );
+            }
+            break;
+        }
+        ancestor = path.parent().filter(|p| !p.as_os_str().is_empty());
+    }
+    std::fs::create_dir_all(folder)
+        .with_context(|| format!("{what}: cannot create {}", folder.display()))
+}
+
+/// Takes the lock of `target` for `what` (e.g. `--out`), then removes the staging that killed
+/// writers of it left, naming them in one line on stderr.
+pub fn lock_output(target: &Path, what: &str) -> anyhow::Result<OutputLock> {
+    let lock =
+        OutputLock::acquire(target).with_context(|| format!("{what} {}", target.display()))?;
+    let removed = remove_stale_staging(target)
+        .with_context(|| format!("{what} {}: removing stale staging", target.display()))?;
+    if !removed.is_empty() {
+        let names: Vec<String> = removed.iter().map(|p| p.display().to_string()).collect();
+        eprintln!(
+            "removed {} staging folder(s) of killed writers of {}: {}",
+            removed.len(),
+            target.display(),
+            names.join(", ")
+        );
+    }
+    Ok(lock)
 }
 
 /// The absolute, symlink-free form of `path` as far as it exists, with the missing rest
@@ -58,6 +104,17 @@ impl StagedOutput {
     /// Starts writing `target`. It must not exist (or be an empty folder) unless `force`; the
     /// temporary folder is created now, so an unwritable location fails before any work.
     pub fn begin(target: &Path, what: &str, force: bool) -> anyhow::Result<Self> {
+        let name = target
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .with_context(|| format!("{what} {} does not name a folder", target.display()))?;
+        let parent = match target.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        create_folder(&parent, what)?;
+        // Locked before the checks, so they cannot change under us.
+        let lock = lock_output(target, what)?;
         if target.exists() {
             if !target.is_dir() {
                 bail!(
@@ -77,17 +134,7 @@ impl StagedOutput {
                 );
             }
         }
-        let name = target
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .with_context(|| format!("{what} {} does not name a folder", target.display()))?;
-        let parent = match target.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        std::fs::create_dir_all(&parent)
-            .with_context(|| format!("{what}: cannot create {}", parent.display()))?;
-        let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
+        let staging = parent.join(staging_name(&name, std::process::id()));
         if staging.exists() {
             std::fs::remove_dir_all(&staging)
                 .with_context(|| format!("removing the stale {}", staging.display()))?;
@@ -103,6 +150,7 @@ impl StagedOutput {
             target: target.to_path_buf(),
             staging,
             committed: false,
+            _lock: lock,
         })
     }
 
@@ -202,6 +250,44 @@ mod tests {
         staged.commit().unwrap();
         assert!(target.join("new.txt").is_file() && !target.join("old.txt").exists());
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn a_second_writer_of_one_output_fails_at_once_naming_the_first() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("out");
+        let first = StagedOutput::begin(&target, "--out", false).unwrap();
+        let error = StagedOutput::begin(&target, "--out", true).unwrap_err();
+        let message = format!("{error:#}");
+        assert!(
+            message.contains(&format!("PID {}", std::process::id())),
+            "{message}"
+        );
+        std::fs::write(first.dir().join("a.txt"), "a").unwrap();
+        first.commit().unwrap();
+        // Free again once committed; the output holds only the first writer's results.
+        let second = StagedOutput::begin(&target, "--out", true).unwrap();
+        drop(second);
+        assert!(target.join("a.txt").is_file());
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(left.len(), 1, "no lock or staging left: {left:?}");
+    }
+
+    #[test]
+    fn a_long_legal_name_is_staged_and_a_file_in_the_way_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("o".repeat(245));
+        let staged = StagedOutput::begin(&target, "--out", false).unwrap();
+        staged.commit().unwrap();
+        assert!(target.is_dir());
+        std::fs::write(dir.path().join("checkpoints"), "").unwrap();
+        let error = StagedOutput::begin(&dir.path().join("checkpoints/run"), "--out", false)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            error.contains("checkpoints is a file, not a folder"),
+            "{error}"
+        );
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! `tcod synth`: writes synthetic native sequences with exact ground truth.
 
-use crate::commands::args::{parse_size, Size};
+use crate::commands::args::{bounded_count, parse_size, require_memory, Size, MAX_COUNT};
 use crate::commands::output::StagedOutput;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -135,8 +135,20 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         DepthFormatArg::Npy => DepthFormat::Npy,
         DepthFormatArg::Png => DepthFormat::Png16,
     };
-    anyhow::ensure!(options.sequences > 0, "--sequences must be at least 1");
-    anyhow::ensure!(options.frames > 0, "--frames must be at least 1");
+    bounded_count("--sequences", options.sequences, MAX_COUNT)?;
+    bounded_count("--frames", options.frames, MAX_COUNT)?;
+    // Each frame being rendered holds about ten float planes (colour, depth, truth, flow,
+    // masks) and the renderer runs one frame per worker thread.
+    let frame_bytes = (options.width * options.height * 4 * 10) as u64;
+    require_memory(
+        &format!(
+            "--size {}x{} on {} threads",
+            options.width,
+            options.height,
+            rayon::current_num_threads()
+        ),
+        frame_bytes * rayon::current_num_threads() as u64,
+    )?;
     anyhow::ensure!(
         (1..=16).contains(&args.samples),
         "--samples must be between 1 and 16"

@@ -111,8 +111,7 @@ pub struct StagedFile {
     committed: bool,
 }
 
-/// The longest file name (bytes) ext4, XFS, APFS and NTFS accept.
-const MAX_NAME_BYTES: usize = 255;
+use super::lock::MAX_NAME_BYTES;
 
 impl StagedFile {
     /// Stages a write of `target` (nothing is created yet).
@@ -122,16 +121,20 @@ impl StagedFile {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
         let prefix = format!(".{}.partial", std::process::id());
-        let temporary_name = if prefix.len() + 1 + name.len() <= MAX_NAME_BYTES {
+        let room = MAX_NAME_BYTES - prefix.len() - 1;
+        let temporary_name = if name.len() <= room {
             format!("{prefix}.{name}")
         } else {
-            // Keep the extension, which is what format-by-extension writers read.
+            // Keep the extension, which is what format-by-extension writers read, and shorten
+            // the rest with a hash of the whole name, so two long names stay two temporaries.
             let extension = target
                 .extension()
-                .map(|e| e.to_string_lossy().into_owned())
-                .filter(|e| prefix.len() + 1 + e.len() <= MAX_NAME_BYTES)
-                .map_or_else(String::new, |e| format!(".{e}"));
-            format!("{prefix}{extension}")
+                .map(|e| format!(".{}", e.to_string_lossy()))
+                .filter(|e| e.len() + 32 <= room)
+                .unwrap_or_default();
+            let stem = &name[..name.len() - extension.len()];
+            let short = super::lock::fitted(stem, room - extension.len());
+            format!("{prefix}.{short}{extension}")
         };
         Self {
             target: target.to_path_buf(),
@@ -365,5 +368,8 @@ mod tests {
             "{name}"
         );
         assert_ne!(long.path(), long.target());
+        let other =
+            StagedFile::new(&Path::new("final").join(format!("{}.safetensors", "y".repeat(240))));
+        assert_ne!(other.path(), long.path(), "two long names, two temporaries");
     }
 }

@@ -9,6 +9,7 @@ pub mod colmap_array;
 pub mod exr;
 pub mod flo;
 mod io;
+pub mod lock;
 pub mod npy;
 pub mod pfm;
 pub mod ply;
@@ -21,6 +22,7 @@ pub use io::{
     read_bounded, read_text_bounded, regular_file_length, write_staged, Endian, StagedFile,
     MAX_DATA_FILE_BYTES, MAX_TEXT_FILE_BYTES,
 };
+pub use lock::{remove_stale_staging, staging_name, LockError, OutputLock};
 
 use crate::error::DataError;
 use std::path::Path;
