@@ -76,6 +76,7 @@ pub struct Recipe {
     pub weight_decay: f64,
     pub batch_size: usize,
     /// Random crops, `[height, width]`.
+    #[serde(deserialize_with = "height_and_width")]
     pub crop: [usize; 2],
     pub epochs: usize,
     /// A step budget instead of `epochs` (optimiser steps of `batch_size` samples).
@@ -115,6 +116,31 @@ pub struct Recipe {
     /// settings the pipeline derives from them.
     #[serde(default)]
     pub fusion: FusionConfig,
+}
+
+/// `[height, width]` and nothing else: serde's arrays would take the first two of a longer list.
+fn height_and_width<'de, D: serde::Deserializer<'de>>(d: D) -> Result<[usize; 2], D::Error> {
+    let values = Vec::<usize>::deserialize(d)?;
+    match values[..] {
+        [height, width] => Ok([height, width]),
+        _ => Err(serde::de::Error::custom(format!(
+            "crop is [height, width], two numbers; got {} ({values:?})",
+            values.len()
+        ))),
+    }
+}
+
+/// The largest values a recipe may give, so that no number sizes an allocation or a loop
+/// beyond what any machine can do; the memory these imply is checked against the machine's
+/// before the run (see `run::budget`).
+pub mod limits {
+    pub const BATCH_SIZE: usize = 4096;
+    pub const CROP_SIDE: usize = 16384;
+    pub const EPOCHS: usize = 1_000_000;
+    pub const STEPS: usize = 1_000_000_000;
+    pub const FRAME_OFFSET: usize = 1000;
+    /// Adam's step is about the learning rate; above 1 every weight jumps by its own size.
+    pub const LEARNING_RATE: f64 = 1.0;
 }
 
 fn default_max_frame_offset() -> usize {
@@ -226,11 +252,16 @@ impl Recipe {
         Ok(recipe)
     }
 
-    /// Checks the numbers make sense; the message says which one does not.
+    /// Checks the numbers make sense and stay within [`limits`]; the message says which one
+    /// does not.
     pub fn validate(&self) -> Result<(), String> {
-        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+        if !(self.learning_rate.is_finite()
+            && self.learning_rate > 0.0
+            && self.learning_rate <= limits::LEARNING_RATE)
+        {
             return Err(format!(
-                "learning_rate must be positive, got {}",
+                "learning_rate must be in (0, {}], got {}",
+                limits::LEARNING_RATE,
                 self.learning_rate
             ));
         }
@@ -240,11 +271,26 @@ impl Recipe {
                 self.weight_decay
             ));
         }
-        if self.batch_size == 0 || self.epochs == 0 {
-            return Err("batch_size and epochs must be at least 1".into());
-        }
-        if self.steps == Some(0) || self.checkpoint_every == 0 || self.log_every == 0 {
-            return Err("steps, checkpoint_every and log_every must be at least 1".into());
+        for (name, value, limit) in [
+            ("batch_size", self.batch_size, limits::BATCH_SIZE),
+            ("epochs", self.epochs, limits::EPOCHS),
+            ("steps", self.steps.unwrap_or(1), limits::STEPS),
+            ("checkpoint_every", self.checkpoint_every, limits::STEPS),
+            ("log_every", self.log_every, limits::STEPS),
+            (
+                "max_frame_offset",
+                self.max_frame_offset,
+                limits::FRAME_OFFSET,
+            ),
+            (
+                "min_frame_offset",
+                self.min_frame_offset,
+                limits::FRAME_OFFSET,
+            ),
+        ] {
+            if value == 0 || value > limit {
+                return Err(format!("{name} must be in 1..={limit}, got {value}"));
+            }
         }
         if self.crop.iter().any(|&c| c < 16) {
             return Err(format!(
@@ -252,10 +298,11 @@ impl Recipe {
                 self.crop
             ));
         }
-        if self.max_frame_offset == 0 || self.min_frame_offset == 0 {
+        if self.crop.iter().any(|&c| c > limits::CROP_SIDE) {
             return Err(format!(
-                "min_frame_offset and max_frame_offset must be at least 1 (k = 0 has no prior), got {} and {}",
-                self.min_frame_offset, self.max_frame_offset
+                "crop {:?} is beyond {} px a side",
+                self.crop,
+                limits::CROP_SIDE
             ));
         }
         if self.min_frame_offset > self.max_frame_offset {
@@ -263,6 +310,14 @@ impl Recipe {
                 "the frame offset range is empty: min_frame_offset = {} > max_frame_offset = {}",
                 self.min_frame_offset, self.max_frame_offset
             ));
+        }
+        let w = &self.temporal_loss;
+        if self.network == Network::Temporal && [w.l1, w.bce, w.gradient, w.vgg] == [0.0; 4] {
+            return Err(
+                "temporal_loss: every weight is 0, so the loss is 0 and Θ would not learn; give \
+                 l1, bce, gradient or vgg a positive weight"
+                    .into(),
+            );
         }
         for (name, weight) in [
             ("temporal_loss.l1", self.temporal_loss.l1),
@@ -276,10 +331,8 @@ impl Recipe {
             }
         }
         self.augmentation.validate()?;
+        self.data.validate()?;
         self.fusion.validate().map_err(|e| format!("fusion: {e}"))?;
-        if let Some(synthetic) = &self.data.synthetic {
-            synthetic.validate()?;
-        }
         for source in &self.data.sources {
             source.validate()?;
         }

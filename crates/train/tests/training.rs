@@ -46,6 +46,7 @@ fn run(recipe: &Recipe, out: &Path, resume: bool) -> Result<TrainSummary, String
         out: out.to_owned(),
         init: None,
         resume,
+        force: false,
         device: tcod_nets::default_device(),
         devices: Vec::new(),
         temporal: None,
@@ -147,8 +148,9 @@ fn a_run_folder_of_another_recipe_is_refused_with_the_differing_keys() {
     other.learning_rate = 5e-3;
     let err = run(&other, dir.path(), true).unwrap_err();
     assert!(err.contains("learning_rate"), "{err}");
+    // A finished run is trained again only with --force.
     let err = run(&recipe, dir.path(), false).unwrap_err();
-    assert!(err.contains("--resume"), "{err}");
+    assert!(err.contains("--force") && err.contains("finished"), "{err}");
 }
 
 #[test]
@@ -249,6 +251,7 @@ fn two_devices_split_each_step_like_a_double_batch() {
         out: dir.path().join("parallel"),
         init: None,
         resume: false,
+        force: false,
         device: device.clone(),
         devices: vec![device.clone(), device.clone()],
         temporal: None,

@@ -1,14 +1,17 @@
 //! `tcod train temporal|spatial`: train Θ or Φ from a recipe, on burn-train.
 
-use std::path::PathBuf;
+use std::io::Write;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{bail, Context};
 use tcod_train::recipe::Network;
-use tcod_train::run::{train, TrainRequest};
+use tcod_train::run::{train, TrainRequest, TrainSummary};
+use tcod_train::sources::sequence::expand_sequence_paths;
 use tcod_train::Recipe;
 
 use crate::commands::args::device_arg;
+use crate::commands::output::refuse_aliasing;
 
 #[derive(clap::Subcommand)]
 pub enum TrainCommand {
@@ -23,10 +26,13 @@ pub enum TrainCommand {
     long_about = "Train a fusion network from a recipe (configs/*.toml).\n\n\
         The run folder holds config.toml (the resolved recipe, every default written out), \
         checkpoints/ (model, optimiser and scheduler every `checkpoint_every` steps, written \
-        atomically), log.jsonl (one line per step and per validation) and final/ (the weights \
-        as safetensors in the release key layout). burn-train shows its dashboard in a \
-        terminal and plain progress lines otherwise. Ctrl-C stops after the current step; \
-        --resume continues from the last checkpoint and reproduces the uninterrupted run."
+        atomically and sealed by their checksums), record.json (the --init and --temporal \
+        weights by SHA-256, the sequences, the devices), log.jsonl (one line per step and per \
+        validation) and final/ (the weights as safetensors in the release key layout). \
+        burn-train shows its dashboard in a terminal and plain progress lines otherwise. \
+        Ctrl-C stops after the current step; --resume continues from the newest intact \
+        checkpoint, reproduces the uninterrupted run, and refuses other inputs than the \
+        record's. A finished run is trained again only with --force."
 )]
 pub struct Args {
     /// Training recipe (TOML), e.g. configs/quickstart-temporal.toml.
@@ -39,9 +45,12 @@ pub struct Args {
     /// run folder (its final weights).
     #[arg(long)]
     init: Option<PathBuf>,
-    /// Continue the run in --out from its last checkpoint.
+    /// Continue the run in --out from its newest intact checkpoint.
     #[arg(long)]
     resume: bool,
+    /// Replace the run in --out (checkpoints, log, final weights) by a new one.
+    #[arg(long, conflicts_with = "resume")]
+    force: bool,
     /// Device: flex (CPU, default), ndarray, wgpu or cuda (the last three need the cargo
     /// feature of the same name).
     #[arg(long, default_value = "flex")]
@@ -92,6 +101,12 @@ pub fn run(command: TrainCommand) -> anyhow::Result<ExitCode> {
             .unwrap_or_else(|| "train".into());
         PathBuf::from("runs").join(stem)
     });
+    let inputs = inputs(&args, &recipe);
+    let inputs: Vec<(&str, &Path)> = inputs
+        .iter()
+        .map(|(what, path)| (what.as_str(), path.as_path()))
+        .collect();
+    refuse_aliasing(&out, "--out", &inputs)?;
     let devices = args
         .devices
         .iter()
@@ -104,16 +119,66 @@ pub fn run(command: TrainCommand) -> anyhow::Result<ExitCode> {
     let summary = train(TrainRequest {
         recipe,
         out: out.clone(),
-        init: args.init,
+        init: args.init.clone(),
         resume: args.resume,
+        force: args.force,
         device,
         devices,
-        temporal: args.temporal,
+        temporal: args.temporal.clone(),
     })
     .with_context(|| format!("training into {}", out.display()))?;
+    // The training is done: a reader that closed the pipe early (`| head`) loses the summary,
+    // not the run, so write errors end the printing quietly.
+    let _ = print_summary(&summary, network, &args, &out);
+    match summary.final_weights {
+        Some(_) => Ok(ExitCode::SUCCESS),
+        None => Ok(ExitCode::from(130)),
+    }
+}
+
+/// Every path the run reads while it writes, which `--out` must neither be, lie in nor hold
+/// (the recipe is read whole before, and copied into the run as config.toml).
+fn inputs(args: &Args, recipe: &Recipe) -> Vec<(String, PathBuf)> {
+    let mut inputs = Vec::new();
+    for (what, path) in [("--init", &args.init), ("--temporal", &args.temporal)] {
+        if let Some(path) = path {
+            inputs.push((what.to_string(), path.clone()));
+        }
+    }
+    if let Some(vgg) = &recipe.vgg_weights {
+        inputs.push(("vgg_weights".to_string(), vgg.clone()));
+    }
+    for (key, patterns) in [
+        ("data.sequences", &recipe.data.sequences),
+        (
+            "data.validation_sequences",
+            &recipe.data.validation_sequences,
+        ),
+    ] {
+        // A pattern that matches nothing is the training's own error, named there.
+        let paths = expand_sequence_paths(patterns).unwrap_or_default();
+        inputs.extend(paths.into_iter().map(|p| (key.to_string(), p)));
+    }
+    for source in &recipe.data.sources {
+        inputs.push(("data.sources.root".to_string(), source.root.clone()));
+        if let Some(estimated) = &source.estimated {
+            inputs.push(("data.sources.estimated".to_string(), estimated.clone()));
+        }
+    }
+    inputs
+}
+
+fn print_summary(
+    summary: &TrainSummary,
+    network: Network,
+    args: &Args,
+    out: &Path,
+) -> std::io::Result<()> {
+    let mut stdout = std::io::stdout().lock();
     // The logged losses: means over `log_every` steps, steadier than one batch's.
     let (first, last) = (summary.logged_losses.first(), summary.logged_losses.last());
-    println!(
+    writeln!(
+        stdout,
         "{} steps in {:.1} s{}; loss {} → {}",
         summary.steps,
         summary.seconds,
@@ -124,7 +189,7 @@ pub fn run(command: TrainCommand) -> anyhow::Result<ExitCode> {
         },
         first.map_or("-".into(), |v| format!("{v:.5}")),
         last.map_or("-".into(), |v| format!("{v:.5}")),
-    );
+    )?;
     if let Some(validation) = &summary.validation {
         let fields: Vec<String> = validation
             .iter()
@@ -136,23 +201,58 @@ pub fn run(command: TrainCommand) -> anyhow::Result<ExitCode> {
                 )
             })
             .collect();
-        println!("validation: {}", fields.join(", "));
+        writeln!(stdout, "validation: {}", fields.join(", "))?;
     }
-    match summary.final_weights {
-        Some(path) => println!("weights: {}", path.display()),
-        None => {
-            println!(
-                "interrupted: continue with `tcod train {} --config {} --out {} --resume`",
-                if network == Network::Temporal {
-                    "temporal"
-                } else {
-                    "spatial"
-                },
-                args.config.display(),
-                out.display()
-            );
-            return Ok(ExitCode::from(130));
-        }
+    match &summary.final_weights {
+        Some(path) => writeln!(stdout, "weights: {}", path.display())?,
+        None => writeln!(
+            stdout,
+            "interrupted: continue with `{}`",
+            resume_command(network, args, out)
+        )?,
     }
-    Ok(ExitCode::SUCCESS)
+    stdout.flush()
+}
+
+/// The command that continues this run: every argument that shapes it (the step budget, the
+/// devices, Φ's Θ), so that it works when pasted.
+fn resume_command(network: Network, args: &Args, out: &Path) -> String {
+    let mut words: Vec<String> = vec![
+        "tcod".into(),
+        "train".into(),
+        match network {
+            Network::Temporal => "temporal".into(),
+            Network::Spatial => "spatial".into(),
+        },
+        "--config".into(),
+        quoted(&args.config.display().to_string()),
+        "--out".into(),
+        quoted(&out.display().to_string()),
+        "--resume".into(),
+    ];
+    if let Some(temporal) = &args.temporal {
+        words.extend(["--temporal".into(), quoted(&temporal.display().to_string())]);
+    }
+    if let Some(steps) = args.steps {
+        words.extend(["--steps".into(), steps.to_string()]);
+    }
+    if !args.devices.is_empty() {
+        words.extend(["--devices".into(), quoted(&args.devices.join(","))]);
+    } else if args.device != "flex" {
+        words.extend(["--device".into(), quoted(&args.device)]);
+    }
+    words.join(" ")
+}
+
+/// A word as a POSIX shell reads it back: bare when it is plain, in single quotes otherwise.
+fn quoted(word: &str) -> String {
+    let plain = !word.is_empty()
+        && word
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "/._-,:=+@%".contains(c));
+    if plain {
+        word.to_string()
+    } else {
+        format!("'{}'", word.replace('\'', "'\\''"))
+    }
 }

@@ -1,6 +1,6 @@
 //! The loop on burn-train that both networks' runs share: the round loaders, the atomic
-//! checkpointers, the dashboard or plain progress lines, resuming from a round, and the
-//! multi-device strategy.
+//! checkpointers (sealed, see [`super::seal`]), the dashboard or plain progress lines, resuming
+//! from a round, and the multi-device strategy.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -12,7 +12,7 @@ use burn::train::metric::{Adaptor, LossInput, LossMetric};
 use burn::train::renderer::default_renderer;
 use burn::train::{ExecutionStrategy, Interrupter, Learner, MultiDeviceOptim, SupervisedTraining};
 
-use super::checkpoint::AtomicCheckpointer;
+use super::checkpoint::{AtomicCheckpointer, RoundSealer};
 use super::schedule::{PositionedDataset, RoundLoader, StepCursor};
 use super::{io, TrainError};
 use crate::loader::SampleBatcher;
@@ -38,6 +38,8 @@ pub(super) struct RunContext<'a> {
     pub(super) devices: &'a [Device],
     pub(super) train_device: &'a Device,
     pub(super) device: &'a Device,
+    /// Seals each round's checkpoint once its three records are written.
+    pub(super) sealer: &'a Arc<RoundSealer>,
 }
 
 impl RunContext<'_> {
@@ -78,8 +80,9 @@ impl RunContext<'_> {
             self.device.clone(),
         );
         let checkpoints = self.out.join("checkpoints");
-        let checkpointer =
-            |name: &str| AtomicCheckpointer::new(&checkpoints, name).map_err(io(&checkpoints));
+        let checkpointer = |part: &'static str| {
+            AtomicCheckpointer::new(self.sealer, part).map_err(io(&checkpoints))
+        };
         let learner = Learner::new(model, recipe.adam().init(), recipe.learning_rate);
         let train_loader: Arc<dyn DataLoader<O>> = Arc::new(train_loader);
         let valid_loader: Arc<dyn DataLoader<O>> = Arc::new(valid_loader);
@@ -88,7 +91,7 @@ impl RunContext<'_> {
             .metric_valid_numeric(LossMetric::new())
             .renderer(renderer(self.dashboard, self.last_round))
             .with_custom_checkpointers(
-                checkpointer("model")?.with_steps(self.cursor.clone()),
+                checkpointer("model")?,
                 checkpointer("optim")?,
                 checkpointer("scheduler")?,
             )

@@ -55,6 +55,11 @@ struct LogState {
     logged_losses: Vec<f64>,
     /// The first step whose loss was NaN or infinite.
     diverged_at: Option<usize>,
+    /// The last step whose line is in the file (the steps a checkpoint may claim).
+    logged_through: usize,
+    /// The first write that failed: the log is then short of steps, and no checkpoint may be
+    /// sealed past it.
+    write_failed: Option<String>,
 }
 
 /// One device's share of a step: loss, loss terms, samples.
@@ -110,6 +115,8 @@ impl RunLog {
                 pending: Vec::new(),
                 logged_losses: Vec::new(),
                 diverged_at: None,
+                logged_through: first_step,
+                write_failed: None,
             }),
             learning_rate,
             samples_per_epoch: samples_per_epoch.max(1),
@@ -214,6 +221,45 @@ impl RunLog {
         );
         state.logged_losses.push(loss);
         write_line(state, line);
+        if state.write_failed.is_none() {
+            state.logged_through = state.step;
+        }
+    }
+
+    /// The end of a round's training: its steps are written now, before burn-train validates
+    /// and checkpoints it, so that the lines a run writes do not depend on when it stopped.
+    pub fn end_round(&self) {
+        let mut state = self.lock();
+        self.write_pending(&mut state);
+    }
+
+    /// Before a checkpoint of `steps` steps is sealed: writes the round's validation line,
+    /// flushes the file to disk, and says whether the checkpoint may be kept — `Ok(false)` when
+    /// a loss up to `steps` was not finite (its weights are worth nothing), an error when the
+    /// log does not hold every step up to `steps` (a checkpoint must never claim steps the log
+    /// lacks).
+    pub fn before_checkpoint(&self, steps: usize) -> Result<bool, String> {
+        let mut state = self.lock();
+        self.flush_validation(&mut state);
+        if let Some(file) = state.file.as_mut() {
+            if let Err(error) = file.flush().and_then(|()| file.get_ref().sync_data()) {
+                state.write_failed.get_or_insert(error.to_string());
+            }
+        }
+        if state.diverged_at.is_some_and(|step| step <= steps) {
+            return Ok(false);
+        }
+        if let Some(error) = &state.write_failed {
+            return Err(format!("{}: {error}", self.path.display()));
+        }
+        if state.logged_through < steps {
+            return Err(format!(
+                "{} holds the steps up to {} only; the checkpoint at step {steps} is not kept",
+                self.path.display(),
+                state.logged_through
+            ));
+        }
+        Ok(true)
     }
 
     /// One validation batch of `weight` samples.
@@ -307,8 +353,11 @@ fn flush_validation(state: &mut LogState) {
 fn write_line(state: &mut LogState, line: Map<String, Value>) {
     if let Some(file) = state.file.as_mut() {
         let text = Value::Object(line).to_string();
-        // A full disk must not kill a run mid-step; the checkpoint is what matters.
-        let _ = writeln!(file, "{text}").and_then(|_| file.flush());
+        // A full disk must not kill a run mid-step: the failure is kept, and the next
+        // checkpoint, which would claim steps the log lacks, fails the run instead.
+        if let Err(error) = writeln!(file, "{text}").and_then(|_| file.flush()) {
+            state.write_failed.get_or_insert(error.to_string());
+        }
     }
 }
 

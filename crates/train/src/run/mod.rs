@@ -2,7 +2,9 @@
 //!
 //! ```text
 //! RUN/config.toml      the resolved recipe, every default written out
-//! RUN/checkpoints/     model, optimiser and scheduler records of the last rounds (atomic writes)
+//! RUN/record.json      the other inputs: --init, --temporal (by SHA-256), the sequences, devices
+//! RUN/checkpoints/     model, optimiser and scheduler records of the last rounds (atomic writes),
+//!                      each round sealed by its checksums (seal-N.txt) once complete
 //! RUN/log.jsonl        one line per step and per validation (see `log`)
 //! RUN/final/           temporal.safetensors or spatial.safetensors: release key names, the
 //!                      paper's α convention in the metadata
@@ -11,16 +13,20 @@
 //! burn-train runs the loop (`SupervisedTraining` with its single-device strategy, the loss
 //! metric, its dashboard or plain progress lines, checkpoints through [`AtomicCheckpointer`](checkpoint::AtomicCheckpointer));
 //! its "epoch" is a round of `checkpoint_every` steps (see [`crate::run::schedule`]). `--resume`
-//! continues from the last complete round and reproduces the uninterrupted run's batches.
+//! continues from the newest intact round (see [`seal`]) and reproduces the uninterrupted run's
+//! batches; it refuses other inputs than the run's record names.
 //! Ctrl-C stops after the current step; the run resumes from its last round's checkpoint.
 
+mod budget;
 pub mod checkpoint;
 mod folder;
 mod launch;
 pub mod log;
 mod phi;
 pub mod progress;
+pub mod record;
 pub mod schedule;
+pub mod seal;
 pub mod steps;
 mod theta;
 
@@ -31,8 +37,9 @@ use std::time::Instant;
 use burn::tensor::Device;
 use burn::train::Interrupter;
 
-use folder::RunFolder;
+use checkpoint::RoundSealer;
 pub use folder::{differing_keys, final_weights, resolve_weights};
+use folder::{RunFolder, Start};
 use launch::RunContext;
 use log::RunLog;
 use phi::train_phi;
@@ -43,6 +50,7 @@ use crate::loader::SampleBatcher;
 use crate::recipe::{Network, Recipe};
 use crate::samples::SampleGenerator;
 use crate::sources::open_sources;
+use record::{RunRecord, SourceIdentity, WeightsIdentity};
 
 #[derive(Debug, thiserror::Error)]
 pub enum TrainError {
@@ -75,7 +83,10 @@ pub struct TrainRequest {
     pub out: PathBuf,
     /// Initial weights (fine-tuning): a weights file or a run folder.
     pub init: Option<PathBuf>,
+    /// Continue the run in `out` from its newest intact checkpoint.
     pub resume: bool,
+    /// Replace the run in `out` (its checkpoints, log and final weights) by a new one.
+    pub force: bool,
     /// The device to train on (its autodiff version is used).
     pub device: Device,
     /// Data-parallel devices (burn-train's multi-device strategy); empty or one: `device` alone.
@@ -102,9 +113,13 @@ pub struct TrainSummary {
 
 /// Total steps and steps per round of a recipe with `samples` samples per epoch.
 pub fn plan_steps(recipe: &Recipe, samples: usize) -> (usize, usize) {
-    let total = recipe
-        .steps
-        .unwrap_or_else(|| (recipe.epochs * samples).div_ceil(recipe.batch_size).max(1));
+    let total = recipe.steps.unwrap_or_else(|| {
+        recipe
+            .epochs
+            .saturating_mul(samples)
+            .div_ceil(recipe.batch_size.max(1))
+            .max(1)
+    });
     (total, recipe.checkpoint_every.min(total).max(1))
 }
 
@@ -116,12 +131,35 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
         out,
         init,
         resume,
+        force,
         device,
         devices,
         temporal,
     } = request;
     let shards = devices.len().max(1);
     recipe.validate().map_err(TrainError::Setup)?;
+    let start = match (resume, force) {
+        (true, true) => {
+            return Err(TrainError::Setup(
+                "--resume continues the run and --force replaces it: give one of them".into(),
+            ))
+        }
+        (true, false) => Start::Resume,
+        (false, true) => Start::Afresh,
+        (false, false) => Start::New,
+    };
+    let uses_theta = recipe.network == Network::Spatial
+        && recipe.data.phi_input == crate::samples::PhiInput::Fused;
+    if let (Some(path), false) = (&temporal, uses_theta) {
+        return Err(TrainError::Setup(format!(
+            "--temporal {}: {}",
+            path.display(),
+            match recipe.network {
+                Network::Temporal => "only `tcod train spatial` takes a trained Θ",
+                Network::Spatial => "not used, since data.phi_input = \"depth\" trains Φ on d_t",
+            }
+        )));
+    }
     let vgg_path = match recipe.network {
         Network::Temporal => recipe.vgg_weights_needed().map_err(TrainError::Setup)?,
         Network::Spatial => None,
@@ -132,6 +170,17 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
         source.sgm_cache = Some(out.join("sgm-cache"));
     }
     let sources = open_sources(&data)?;
+    let identities = |list: &[Arc<dyn crate::sources::sequence::SequenceSource>]| {
+        list.iter()
+            .map(|s| SourceIdentity::of(s.as_ref()))
+            .collect::<Vec<_>>()
+    };
+    let (training_identity, validation_identity) = (
+        identities(&sources.training),
+        identities(&sources.validation),
+    );
+    // Before any sample is made: the generators size their buffers from the recipe.
+    budget::check_memory(&recipe, &budget::FrameSizes::of(&sources), shards)?;
     let training = Arc::new(SampleGenerator::new(
         sources.training,
         recipe.sample_settings(true),
@@ -146,10 +195,22 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
     };
     let (total_steps, per_round) = plan_steps(&recipe, training.len());
 
+    let weights_identity = |path: &Option<PathBuf>, network| {
+        path.as_ref()
+            .map(|p| resolve_weights(p, network).and_then(|file| WeightsIdentity::of(&file)))
+            .transpose()
+    };
+    let record = RunRecord {
+        devices: shards,
+        init: weights_identity(&init, recipe.network)?,
+        temporal: weights_identity(&temporal, Network::Temporal)?,
+        training: training_identity,
+        validation: validation_identity,
+    };
     let RunFolder {
         last_round,
         first_step,
-    } = RunFolder::prepare(&out, &recipe, resume, total_steps)?;
+    } = RunFolder::prepare(&out, &recipe, &record, start, total_steps)?;
     // burn-train's epochs are rounds: those done, and enough for the remaining steps.
     let rounds =
         last_round.unwrap_or(0) + total_steps.saturating_sub(first_step).div_ceil(per_round);
@@ -171,7 +232,15 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
     let train_device = device.clone().autodiff();
     let started = Instant::now();
     let interrupter = Interrupter::new();
-    let cursor = StepCursor::resuming(last_round.unwrap_or(0), first_step, interrupter.clone());
+    let round_log = log.clone();
+    let cursor = StepCursor::resuming(last_round.unwrap_or(0), first_step, interrupter.clone())
+        .on_round_end(move |_| round_log.end_round());
+    let seal_log = log.clone();
+    let sealer = RoundSealer::new(
+        &out.join("checkpoints"),
+        cursor.clone(),
+        Box::new(move |steps| seal_log.before_checkpoint(steps)),
+    );
     // The dashboard's quit key stops this interrupter; the watcher makes it a graceful stop.
     let dashboard = Interrupter::new();
     let stop_watch = StopWatch::start(cursor.clone(), dashboard.clone(), log.clone());
@@ -200,6 +269,7 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
         devices: &devices,
         train_device: &train_device,
         device: &device,
+        sealer: &sealer,
     };
     let result = match recipe.network {
         Network::Temporal => train_theta(
@@ -225,9 +295,24 @@ pub fn train(request: TrainRequest) -> Result<TrainSummary, TrainError> {
     log.finish();
     let (final_path, interrupted) = result?;
     if let Some(step) = log.diverged_at() {
+        let kept = match checkpoint::resume_point(&out.join("checkpoints")).intact {
+            Some((round, steps)) => format!(
+                "the newest checkpoint kept is round {round} at step {steps}, whose losses were \
+                 all finite"
+            ),
+            None => "no checkpoint was kept (none had only finite losses)".to_string(),
+        };
         return Err(TrainError::Failed(format!(
-            "the loss is not finite at step {step} (diverged: lower learning_rate); the run \
-             stopped with a checkpoint of the steps before, and no final weights were written"
+            "the loss is not finite at step {step} (diverged: lower learning_rate); the \
+             checkpoint of the steps since was discarded, {kept}, and no final weights were \
+             written"
+        )));
+    }
+    // Every step of the budget trains, or the run says why not.
+    if !interrupted && log.steps() != total_steps {
+        return Err(TrainError::Failed(format!(
+            "the run ended after {} of its {total_steps} steps, without being stopped",
+            log.steps()
         )));
     }
     Ok(TrainSummary {

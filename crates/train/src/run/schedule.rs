@@ -117,7 +117,13 @@ pub struct StepCursor {
     round_ends: Arc<Mutex<BTreeMap<usize, usize>>>,
     /// burn-train's interrupter, stopped at the round after a graceful stop.
     learner_stop: Option<Interrupter>,
+    /// Told the steps done when a round's training ends, before burn-train validates and
+    /// checkpoints it (the run log writes the round's steps then).
+    on_round_end: Option<RoundEndHook>,
 }
+
+/// What [`StepCursor::on_round_end`] calls.
+pub type RoundEndHook = Arc<dyn Fn(usize) + Send + Sync>;
 
 impl std::fmt::Debug for StepCursor {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -137,6 +143,12 @@ impl StepCursor {
             learner_stop: Some(learner_stop),
             ..Self::default()
         }
+    }
+
+    /// Calls `hook` with the steps done at the end of each round's training split.
+    pub fn on_round_end(mut self, hook: impl Fn(usize) + Send + Sync + 'static) -> Self {
+        self.on_round_end = Some(Arc::new(hook));
+        self
     }
 
     /// Steps done when round `round` ended (known once it has).
@@ -177,6 +189,8 @@ pub struct RoundLoader<I, O> {
     /// `(i, k)`: this loader feeds device `i` of `k` (data parallel); each step takes `k`
     /// consecutive batches of the schedule, batch `i` here.
     shard: (usize, usize),
+    /// The shards handed out by [`DataLoader::slice`], in the order burn-train asks for them.
+    shards_given: Arc<AtomicUsize>,
     device: Device,
     /// Batches made ahead of the training step.
     prefetch: usize,
@@ -205,6 +219,7 @@ where
             total_steps,
             cursor: Some(cursor),
             shard: (0, 1),
+            shards_given: Arc::default(),
             device,
             prefetch: 2,
         }
@@ -233,6 +248,7 @@ where
             total_steps: batches,
             cursor: None,
             shard: (0, 1),
+            shards_given: Arc::default(),
             device,
             prefetch: 2,
         }
@@ -247,6 +263,7 @@ where
             total_steps: self.total_steps,
             cursor: self.cursor.clone(),
             shard,
+            shards_given: self.shards_given.clone(),
             device: device.clone(),
             prefetch: self.prefetch,
         }
@@ -286,6 +303,17 @@ where
             }
             None => (0, self.steps_per_round),
         };
+        // burn-train runs as many rounds as the budget needs, so a round with nothing left to
+        // train means the books are wrong: fail the run rather than log an empty round.
+        let empty_round = match &self.cursor {
+            Some(cursor) if steps == 0 && !cursor.stop_requested() => Some(format!(
+                "round {} has no steps left to train: {} of {} steps were counted done before it",
+                round.unwrap_or(0),
+                first_step,
+                self.total_steps
+            )),
+            _ => None,
+        };
         let (sender, receiver) = sync_channel(self.prefetch);
         let (dataset, batcher, device) = (
             self.dataset.clone(),
@@ -317,6 +345,7 @@ where
             cursor: self.cursor.clone().filter(|_| keeps_books),
             follows: self.cursor.clone().filter(|_| !keeps_books),
             round: round.unwrap_or(0),
+            empty_round,
         })
     }
 
@@ -328,12 +357,13 @@ where
         Arc::new(self.clone_on(device, self.shard))
     }
 
-    /// burn-train's multi-device strategy slices `num_items()` into one equal range per
-    /// device: the range's position names the shard.
-    fn slice(&self, start: usize, _end: usize) -> Arc<dyn DataLoader<O>> {
+    /// burn-train's multi-device strategy slices the loader once per device, in the devices'
+    /// order: the n-th slice asked for is shard n. (Its item ranges cannot name the shard: with
+    /// fewer items per round than devices, several ranges start at 0, and two shards that both
+    /// kept the books counted every step twice, so rounds ran out of steps before the budget.)
+    fn slice(&self, _start: usize, _end: usize) -> Arc<dyn DataLoader<O>> {
         let shards = self.shard.1;
-        let per_shard = (self.num_items() / shards).max(1);
-        let index = (start / per_shard).min(shards - 1);
+        let index = self.shards_given.fetch_add(1, Ordering::SeqCst) % shards;
         Arc::new(self.clone_on(&self.device, (index, shards)))
     }
 }
@@ -347,16 +377,22 @@ struct RoundIterator<O> {
     /// The cursor of another shard's books: read for stops, never advanced here.
     follows: Option<StepCursor>,
     round: usize,
+    /// Why this round cannot train, reported as its first item.
+    empty_round: Option<String>,
 }
 
 impl<O> RoundIterator<O> {
     fn end_round(&self) {
         if let Some(cursor) = &self.cursor {
+            let steps = cursor.steps_done();
+            if let Some(hook) = &cursor.on_round_end {
+                hook(steps);
+            }
             cursor
                 .round_ends
                 .lock()
                 .unwrap_or_else(|e| e.into_inner())
-                .insert(self.round, cursor.steps_done());
+                .insert(self.round, steps);
         }
     }
 }
@@ -365,6 +401,9 @@ impl<O> Iterator for RoundIterator<O> {
     type Item = Result<O, DatasetError>;
 
     fn next(&mut self) -> Option<Self::Item> {
+        if let Some(problem) = self.empty_round.take() {
+            return Some(Err(DatasetError::new(std::io::Error::other(problem))));
+        }
         let stopped = self
             .cursor
             .iter()

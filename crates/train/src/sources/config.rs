@@ -31,6 +31,40 @@ pub struct DataConfig {
     pub cache_frames: usize,
 }
 
+/// The largest loader and cache settings and synthetic scenes a recipe may ask for (the memory
+/// they imply is checked against the machine's before a run).
+pub mod limits {
+    pub const WORKERS: usize = 256;
+    pub const CACHE_FRAMES: usize = 1_000_000;
+    pub const SYNTHETIC_SEQUENCES: usize = 100_000;
+    pub const SYNTHETIC_FRAMES: usize = 100_000;
+    pub const SYNTHETIC_SIDE: usize = 8192;
+}
+
+impl DataConfig {
+    /// Checks the loader's numbers and the synthetic scenes; the message names the key.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.workers > limits::WORKERS {
+            return Err(format!(
+                "data.workers must be at most {}, got {}",
+                limits::WORKERS,
+                self.workers
+            ));
+        }
+        if self.cache_frames > limits::CACHE_FRAMES {
+            return Err(format!(
+                "data.cache_frames must be at most {}, got {}",
+                limits::CACHE_FRAMES,
+                self.cache_frames
+            ));
+        }
+        match &self.synthetic {
+            Some(synthetic) => synthetic.validate(),
+            None => Ok(()),
+        }
+    }
+}
+
 impl Default for DataConfig {
     fn default() -> Self {
         Self {
@@ -94,16 +128,31 @@ impl SyntheticData {
                 self.estimator
             ));
         }
-        if self.frames < 2 {
+        if self.frames < 2 || self.frames > limits::SYNTHETIC_FRAMES {
             return Err(format!(
-                "data.synthetic.frames must be at least 2, got {}",
+                "data.synthetic.frames must be in 2..={}, got {}",
+                limits::SYNTHETIC_FRAMES,
                 self.frames
             ));
         }
-        if self.width < 16 || self.height < 16 {
+        for (key, value) in [
+            ("sequences", self.sequences),
+            ("validation_sequences", self.validation_sequences),
+        ] {
+            if value > limits::SYNTHETIC_SEQUENCES {
+                return Err(format!(
+                    "data.synthetic.{key} must be at most {}, got {value}",
+                    limits::SYNTHETIC_SEQUENCES
+                ));
+            }
+        }
+        let side = 16..=limits::SYNTHETIC_SIDE;
+        if !side.contains(&self.width) || !side.contains(&self.height) {
             return Err(format!(
-                "data.synthetic.width and height must be at least 16, got {}×{}",
-                self.width, self.height
+                "data.synthetic.width and height must be in 16..={}, got {}×{}",
+                limits::SYNTHETIC_SIDE,
+                self.width,
+                self.height
             ));
         }
         Ok(())
