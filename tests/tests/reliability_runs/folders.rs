@@ -236,3 +236,46 @@ fn a_closed_stdout_ends_the_run_quietly() {
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert_eq!(output.status.code(), Some(0), "{stderr}");
 }
+
+/// Two `tcod train` into one run folder: the second fails at once naming the first's PID, and
+/// the first finishes its run unmixed.
+#[test]
+fn a_second_run_into_the_same_folder_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let recipe = write_recipe(dir.path(), "temporal", &[("steps", "6")]);
+    let run = dir.path().join("run");
+    let first = std::process::Command::new(tcod_binary())
+        .args([
+            "train",
+            "temporal",
+            "--config",
+            path_str(&recipe),
+            "--out",
+            path_str(&run),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The first holds the lock from before it writes its log until it exits.
+    let deadline = Instant::now() + std::time::Duration::from_secs(120);
+    while losses(&run).is_empty() {
+        assert!(
+            Instant::now() < deadline,
+            "no training step within 2 minutes"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let second = train("temporal", &recipe, &run, &["--force"]);
+    let pid = format!("PID {}", first.id());
+    let refused = expect(&second, 1, &["another tcod process", &pid]);
+    let output = first.wait_with_output().unwrap();
+    refused.unwrap();
+    assert_eq!(
+        output.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    log_matches(&run, 6, None).unwrap();
+}

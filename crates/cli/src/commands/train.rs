@@ -11,7 +11,7 @@ use tcod_train::sources::sequence::expand_sequence_paths;
 use tcod_train::Recipe;
 
 use crate::commands::args::device_arg;
-use crate::commands::output::refuse_aliasing;
+use crate::commands::output::{create_folder, lock_output, refuse_aliasing};
 
 #[derive(clap::Subcommand)]
 pub enum TrainCommand {
@@ -107,6 +107,11 @@ pub fn run(command: TrainCommand) -> anyhow::Result<ExitCode> {
         .map(|(what, path)| (what.as_str(), path.as_path()))
         .collect();
     refuse_aliasing(&out, "--out", &inputs)?;
+    // One run per folder: a second `tcod train` into it fails at once, naming the first.
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        create_folder(parent, "--out")?;
+    }
+    let _lock = lock_output(&out, "--out")?;
     let devices = args
         .devices
         .iter()

@@ -416,6 +416,28 @@ mod tests {
         assert_eq!(log.diverged_at(), Some(12));
     }
 
+    #[test]
+    fn a_checkpoint_is_kept_only_with_its_steps_in_the_log_and_finite_losses() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("log.jsonl");
+        let log = RunLog::open(&path, 0, 1e-3, 100, 2)
+            .unwrap()
+            .with_log_every(4);
+        log.step(0.5, &[], 2);
+        log.step(0.4, &[], 2);
+        // Steps 1–2 are pending (a line every 4 steps): a checkpoint at step 2 would claim
+        // steps the file lacks, until the round's end writes them.
+        assert!(log.before_checkpoint(2).unwrap_err().contains("up to 0"));
+        log.end_round();
+        assert_eq!(lines_len(&path), 1);
+        assert_eq!(log.before_checkpoint(2), Ok(true));
+        log.step(f64::NAN, &[], 2);
+        log.end_round();
+        // A checkpoint before the divergence is kept, one after it discarded.
+        assert_eq!(log.before_checkpoint(2), Ok(true));
+        assert_eq!(log.before_checkpoint(3), Ok(false));
+    }
+
     fn lines_len(path: &Path) -> usize {
         lines(path).len()
     }
