@@ -89,16 +89,12 @@ pub enum EvalError {
     EmptyMask { metric: &'static str },
     #[error("{}: the sequence has no ground truth (gt/) to score against", .0.display())]
     NoGroundTruth(std::path::PathBuf),
-    #[error("{}: no prediction for frame {frame} (expected {frame}.exr, {frame}.npy or {frame}.png)", .dir.display())]
+    #[error("{}: no prediction for frame {frame} (expected {expected})", .dir.display())]
     MissingPrediction {
         dir: std::path::PathBuf,
         frame: String,
-    },
-    #[error("{}: several predictions for frame {frame} ({found}); keep one format", .dir.display())]
-    AmbiguousPrediction {
-        dir: std::path::PathBuf,
-        frame: String,
-        found: String,
+        /// The file or files that were looked for.
+        expected: String,
     },
     #[error(transparent)]
     Data(#[from] tcod_data::DataError),

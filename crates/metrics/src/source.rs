@@ -2,8 +2,13 @@
 //!
 //! The prediction is either the sequence's own `depth/` (the input estimate) or a folder of
 //! `<frame name>.exr|npy|png` files — the folder itself or its `depth/` subfolder, as
-//! `tcod infer` writes it. Every file is checked against the sequence's size, and a missing or
-//! ambiguous frame is an error naming the folder and the frame.
+//! `tcod infer` writes it. Every file is checked against the sequence's size, and a missing
+//! frame is an error naming the folder and the file expected.
+//!
+//! `tcod infer --save exr,npy,png16` writes every frame in each format. Such a folder is scored in
+//! its most precise format (float32 npy or exr before millimetre png16), chosen once from the
+//! first frame so that no frame is scored in another format than the rest; [`ScoredFormat`]
+//! says which, for the report.
 
 use crate::frames::{EvalError, EvalFrame, FrameSource};
 use std::path::{Path, PathBuf};
@@ -31,21 +36,42 @@ impl Prediction {
     }
 }
 
+/// The depth formats from the most precise down: float32 files keep the prediction as it was
+/// computed, png16 rounds it to millimetres. npy before exr only so the choice is fixed.
+const BY_PRECISION: [DepthFormat; 3] = [DepthFormat::Npy, DepthFormat::Exr, DepthFormat::Png16];
+
+/// The format a prediction folder is scored in, and the others its first frame also has.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ScoredFormat {
+    /// The format read for every frame.
+    pub scored: DepthFormat,
+    /// Formats present beside it and left unread (empty for a folder of one format).
+    pub ignored: Vec<DepthFormat>,
+}
+
+impl ScoredFormat {
+    /// The most precise of the formats frame `name` has in `dir`; `None` when it has none.
+    fn choose(dir: &Path, name: &str) -> Option<Self> {
+        let mut present = BY_PRECISION
+            .into_iter()
+            .filter(|f| dir.join(format!("{name}.{}", f.extension())).is_file());
+        let scored = present.next()?;
+        Some(Self {
+            scored,
+            ignored: present.collect(),
+        })
+    }
+}
+
 /// A sequence with ground truth and the prediction to score.
 #[derive(Clone, Debug)]
 pub struct SequenceFrames {
     sequence: Sequence,
     /// `None` for the input estimate.
     folder: Option<PathBuf>,
-}
-
-/// The files `<name>.<ext>` of a folder, one per depth format that exists.
-fn candidates(dir: &Path, name: &str) -> Vec<PathBuf> {
-    DepthFormat::ALL
-        .iter()
-        .map(|f| dir.join(format!("{name}.{}", f.extension())))
-        .filter(|p| p.is_file())
-        .collect()
+    /// The folder's format, from its first frame; `None` for the input estimate, or when the
+    /// first frame has no prediction (its read then says so).
+    format: Option<ScoredFormat>,
 }
 
 impl SequenceFrames {
@@ -64,14 +90,46 @@ impl SequenceFrames {
                 let first = sequence.frame_name(0);
                 let nested = dir.join("depth");
                 // `tcod infer` writes DIR/depth; accept DIR itself when it holds the frames.
-                if candidates(&dir, first).is_empty() && nested.is_dir() {
+                if ScoredFormat::choose(&dir, first).is_none() && nested.is_dir() {
                     Some(nested)
                 } else {
                     Some(dir)
                 }
             }
         };
-        Ok(Self { sequence, folder })
+        let format = folder
+            .as_deref()
+            .and_then(|dir| ScoredFormat::choose(dir, sequence.frame_name(0)));
+        Ok(Self {
+            sequence,
+            folder,
+            format,
+        })
+    }
+
+    /// The format the prediction folder is scored in; `None` for the input estimate.
+    pub fn scored_format(&self) -> Option<&ScoredFormat> {
+        self.format.as_ref()
+    }
+
+    /// The prediction's name for reports: its folder, with the format scored when the folder
+    /// holds several (`out/depth (npy; exr, png left unread)`).
+    pub fn describe(&self) -> String {
+        let Some(dir) = &self.folder else {
+            return Prediction::Input.describe();
+        };
+        match &self.format {
+            Some(format) if !format.ignored.is_empty() => {
+                let ignored: Vec<&str> = format.ignored.iter().map(|f| f.extension()).collect();
+                format!(
+                    "{} ({}; {} left unread)",
+                    dir.display(),
+                    format.scored.extension(),
+                    ignored.join(", ")
+                )
+            }
+            _ => dir.display().to_string(),
+        }
     }
 
     pub fn sequence(&self) -> &Sequence {
@@ -96,28 +154,29 @@ impl SequenceFrames {
             return self.read_input_depth(index);
         };
         let name = self.sequence.frame_name(index);
-        let path = match candidates(dir, name).as_slice() {
-            [path] => path.clone(),
-            [] => {
-                return Err(EvalError::MissingPrediction {
-                    dir: dir.clone(),
-                    frame: name.to_string(),
-                })
-            }
-            several => {
-                let found = several
-                    .iter()
-                    .map(|p| p.display().to_string())
-                    .collect::<Vec<_>>()
-                    .join(", ");
-                return Err(EvalError::AmbiguousPrediction {
-                    dir: dir.clone(),
-                    frame: name.to_string(),
-                    found,
-                });
-            }
+        let missing = |expected: String| EvalError::MissingPrediction {
+            dir: dir.clone(),
+            frame: name.to_string(),
+            expected,
         };
-        let depth = DepthFormat::from_path(&path)?.read(&path)?;
+        // Every frame in the first frame's format: a frame only in another format would be
+        // scored at another precision than the rest, so it is missing.
+        let Some(format) = &self.format else {
+            let all: Vec<String> = BY_PRECISION
+                .iter()
+                .map(|f| format!("{name}.{}", f.extension()))
+                .collect();
+            return Err(missing(all.join(", ")));
+        };
+        let path = dir.join(format!("{name}.{}", format.scored.extension()));
+        if !path.is_file() {
+            let first = self.sequence.frame_name(0);
+            return Err(missing(format!(
+                "{name}.{}, the format of the first frame {first}",
+                format.scored.extension()
+            )));
+        }
+        let depth = format.scored.read(&path)?;
         if depth.size() != self.sequence.size() {
             return Err(DataError::size_mismatch(&path, self.sequence.size(), depth.size()).into());
         }

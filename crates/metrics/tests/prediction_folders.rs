@@ -95,19 +95,73 @@ fn missing_and_misshapen_frames_name_the_culprit() {
         "{message}"
     );
 
+    // A file whose name merely contains another extension is no prediction of frame f1.
+    std::fs::remove_file(dir.path().join("pred/depth/f1.npy")).unwrap();
     write_npy(dir.path().join("pred/depth/f1.exr.npy"), &truth(1)).unwrap();
-    std::fs::copy(
-        dir.path().join("pred/depth/f0.npy"),
-        dir.path().join("pred/depth/f0.png"),
-    )
-    .unwrap();
     let error = evaluate(&source, &EvalOptions::default(), &mut |_, _| {}).unwrap_err();
     assert!(
-        matches!(&error, EvalError::AmbiguousPrediction { frame, .. } if frame == "f0"),
+        matches!(&error, EvalError::MissingPrediction { frame, .. } if frame == "f1"),
         "{error}"
     );
 
     let missing =
         SequenceFrames::open(&seq, Prediction::Folder(dir.path().join("nowhere"))).unwrap_err();
     assert!(missing.to_string().contains("nowhere"), "{missing}");
+}
+
+/// What `tcod infer --save exr,npy,png16` writes: every frame in three formats.
+fn write_all_formats(depth_dir: &Path, frames: std::ops::Range<usize>) {
+    for t in frames {
+        let predicted = truth(t).map(|&g| g + 0.1);
+        for format in DepthFormat::ALL {
+            let path = depth_dir.join(format!("f{t}.{}", format.extension()));
+            format.write(&path, &predicted).unwrap();
+        }
+    }
+}
+
+#[test]
+fn a_folder_of_several_formats_is_scored_in_the_most_precise() {
+    let dir = tempfile::tempdir().unwrap();
+    fixture(dir.path());
+    let seq = dir.path().join("seq");
+    let npy_only = SequenceFrames::open(&seq, Prediction::Folder(dir.path().join("pred"))).unwrap();
+    let expected = evaluate(&npy_only, &EvalOptions::default(), &mut |_, _| {}).unwrap();
+    assert_eq!(npy_only.scored_format().unwrap().ignored, vec![]);
+    assert!(!npy_only.describe().contains("left unread"));
+
+    let depth_dir = dir.path().join("all/depth");
+    std::fs::create_dir_all(&depth_dir).unwrap();
+    write_all_formats(&depth_dir, 0..3);
+    let all = SequenceFrames::open(&seq, Prediction::Folder(dir.path().join("all"))).unwrap();
+    let format = all.scored_format().unwrap();
+    assert_eq!(format.scored, DepthFormat::Npy);
+    assert_eq!(format.ignored, vec![DepthFormat::Exr, DepthFormat::Png16]);
+    assert!(
+        all.describe().ends_with("(npy; exr, png left unread)"),
+        "{}",
+        all.describe()
+    );
+    let report = evaluate(&all, &EvalOptions::default(), &mut |_, _| {}).unwrap();
+    assert_eq!(format!("{report:?}"), format!("{expected:?}"));
+
+    // Without the npy files the exr ones are read, bit for bit the same float32 values.
+    for t in 0..3 {
+        std::fs::remove_file(depth_dir.join(format!("f{t}.npy"))).unwrap();
+    }
+    let exr = SequenceFrames::open(&seq, Prediction::Folder(dir.path().join("all"))).unwrap();
+    assert_eq!(exr.scored_format().unwrap().scored, DepthFormat::Exr);
+    let report = evaluate(&exr, &EvalOptions::default(), &mut |_, _| {}).unwrap();
+    assert_eq!(format!("{report:?}"), format!("{expected:?}"));
+
+    // A later frame lacking the first frame's format is missing, not read at another precision.
+    std::fs::remove_file(depth_dir.join("f2.exr")).unwrap();
+    let error = evaluate(&exr, &EvalOptions::default(), &mut |_, _| {}).unwrap_err();
+    let message = error.to_string();
+    assert!(
+        matches!(&error, EvalError::MissingPrediction { frame, .. } if frame == "f2")
+            && message.contains("f2.exr")
+            && message.contains("first frame f0"),
+        "{message}"
+    );
 }

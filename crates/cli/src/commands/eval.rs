@@ -54,7 +54,8 @@ pub struct Args {
     #[arg(long)]
     sequence: PathBuf,
     /// Prediction folder holding `<frame name>.exr|npy|png` (DIR or DIR/depth, as `tcod infer`
-    /// writes it). Default: the sequence's own depth/, the input estimate.
+    /// writes it); a folder with several formats is scored in its most precise (npy, exr, then
+    /// png), named in the report. Default: the sequence's own depth/, the input estimate.
     #[arg(long)]
     pred: Option<PathBuf>,
     /// Per-frame alignment of predictions to the ground truth before scoring.
@@ -186,32 +187,24 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                     prediction.describe()
                 )
             })?;
-        let progress = progress_bar(source.frame_count() as u64, &prediction.describe());
+        // The source's name says which format a folder of several formats is scored in.
+        let name = source.describe();
+        let progress = progress_bar(source.frame_count() as u64, &name);
         let report = evaluate(&source, &options, &mut |done, _| {
             progress.set_position(done as u64)
         })
-        .with_context(|| {
-            format!(
-                "scoring {} on {}",
-                prediction.describe(),
-                args.sequence.display()
-            )
-        })?;
+        .with_context(|| format!("scoring {name} on {}", args.sequence.display()))?;
         progress.finish_and_clear();
         if !report.skipped_frames.is_empty() {
             eprintln!(
-                "warning: {}: {} of {} frames have no valid predicted pixel where the ground truth \
-                 is valid and are left out of the spatial metrics: {}",
-                prediction.describe(),
+                "warning: {name}: {} of {} frames have no valid predicted pixel where the ground \
+                 truth is valid and are left out of the spatial metrics: {}",
                 report.skipped_frames.len(),
                 report.frames,
                 report.skipped_frames.join(", ")
             );
         }
-        reports.push(NamedReport {
-            name: prediction.describe(),
-            report,
-        });
+        reports.push(NamedReport { name, report });
     }
     if let (Some(row), Some(out)) = (args.epi_row, &args.epi_out) {
         // The output panel shows --pred, else the first --compare folder, else the input.
