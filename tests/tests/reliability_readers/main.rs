@@ -10,6 +10,7 @@ use std::sync::OnceLock;
 use tcod_e2e::{synth_sequence, tcod_binary};
 
 mod frame_files;
+mod literal_paths;
 mod prediction_formats;
 
 /// A 3-frame 64x48 sequence with depth, gt and flow, made once.

@@ -248,11 +248,12 @@ impl SequenceSource for SyntheticSource {
 
 /// Expands a list of sequence folders and glob patterns (`data/train/*`) into folders, sorted
 /// within each pattern; a pattern that matches nothing is an error, since a typo would
-/// otherwise silently train on less data.
+/// otherwise silently train on less data. A path that exists as written is that path, even
+/// with `*`, `?` or `[` in its name: a folder `seq[1]` is not the pattern matching `seq1`.
 pub fn expand_sequence_paths(patterns: &[String]) -> Result<Vec<PathBuf>, SampleError> {
     let mut paths = Vec::new();
     for pattern in patterns {
-        if !pattern.contains(['*', '?', '[']) {
+        if !pattern.contains(['*', '?', '[']) || Path::new(pattern).exists() {
             paths.push(PathBuf::from(pattern));
             continue;
         }
