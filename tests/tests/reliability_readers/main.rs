@@ -9,6 +9,7 @@ use std::sync::OnceLock;
 
 use tcod_e2e::{synth_sequence, tcod_binary};
 
+mod colmap_convert;
 mod frame_files;
 mod literal_paths;
 mod prediction_formats;
