@@ -118,12 +118,35 @@ fn damaged_checkpoints() {
                 return Err(format!("a warning for an intact run: {}", outcome.stderr));
             }
             log_matches(&run, STEPS, Some(&fixture.theta))?;
-            let a = std::fs::read(run.join("final/temporal.safetensors")).unwrap();
-            let b = std::fs::read(fixture.theta.join("final/temporal.safetensors")).unwrap();
+            let a = tensors(&run.join("final/temporal.safetensors"));
+            let b = tensors(&fixture.theta.join("final/temporal.safetensors"));
             (a == b)
                 .then_some(())
                 .ok_or_else(|| "other final weights than the uninterrupted run's".to_string())
         },
     ));
     run_cases(cases);
+}
+
+/// Every tensor of a safetensors file by name: dtype, shape and bytes (the header's order is
+/// the writer's, so files are compared by content, not byte for byte).
+fn tensors(path: &Path) -> BTreeMap<String, (String, Vec<u8>)> {
+    let bytes = std::fs::read(path).unwrap();
+    let length = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Map<String, serde_json::Value> =
+        serde_json::from_slice(&bytes[8..8 + length]).unwrap();
+    let data = &bytes[8 + length..];
+    header
+        .iter()
+        .filter(|(name, _)| *name != "__metadata__")
+        .map(|(name, entry)| {
+            let offsets = &entry["data_offsets"];
+            let (start, end) = (
+                offsets[0].as_u64().unwrap() as usize,
+                offsets[1].as_u64().unwrap() as usize,
+            );
+            let kind = format!("{} {}", entry["dtype"], entry["shape"]);
+            (name.clone(), (kind, data[start..end].to_vec()))
+        })
+        .collect()
 }
