@@ -103,6 +103,25 @@ impl Config {
         }
     }
 
+    /// The bytes [`crate::Matcher::match_pair`] allocates for a `width`×`height` pair: the cost
+    /// volume (u8) and the aggregated sums (u16), one byte and two per pixel and disparity, kept
+    /// whole for eight paths and three blocks of rows for four; plus each pixel's census codes
+    /// of both images, greyscale copies and the disparity map with its filtered copy.
+    pub fn memory_bytes(&self, width: usize, height: usize) -> u64 {
+        use crate::pipeline::{BLOCK_ROWS, RING};
+        let (width, height) = (width as u64, height as u64);
+        let volume_rows = match self.paths {
+            Paths::Four => height.min((RING * BLOCK_ROWS) as u64),
+            Paths::Eight => height,
+        };
+        let volume = width
+            .saturating_mul(volume_rows)
+            .saturating_mul(self.max_disparity as u64)
+            .saturating_mul(3);
+        let per_pixel = 2 * 8 + 2 + 3 * 4;
+        volume.saturating_add(width.saturating_mul(height).saturating_mul(per_pixel))
+    }
+
     /// Refuses settings the matcher cannot honour, naming the setting.
     pub fn validate(&self) -> Result<(), StereoError> {
         if self.max_disparity == 0 {
@@ -150,5 +169,30 @@ impl Config {
             }
         }
         table
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn memory_grows_with_the_disparity_range_and_eight_paths_keep_the_whole_volume() {
+        let eight = Config::with_max_disparity(64);
+        let four = Config {
+            paths: Paths::Four,
+            ..eight.clone()
+        };
+        // 640x480x64 disparities, three bytes each, dominates the per-pixel maps.
+        let volume = 640 * 480 * 64 * 3;
+        assert!(eight.memory_bytes(640, 480) > volume);
+        assert!(eight.memory_bytes(640, 480) < volume + 640 * 480 * 64);
+        // Four paths keep three blocks of rows, so the per-pixel maps dominate.
+        assert!(four.memory_bytes(640, 480) < eight.memory_bytes(640, 480) / 5);
+        let wider = Config::with_max_disparity(128);
+        assert!(wider.memory_bytes(640, 480) > eight.memory_bytes(640, 480) * 18 / 10);
+        // No overflow at the largest sides a size argument allows.
+        let huge = Config::with_max_disparity(MAX_DISPARITY_RANGE).memory_bytes(65_536, 65_536);
+        assert!(huge > 1 << 43, "{huge}");
     }
 }

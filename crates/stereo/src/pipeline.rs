@@ -20,7 +20,7 @@ use crate::select::{select_row, Selection};
 use rayon::prelude::*;
 
 /// Rows per block: enough work per parallel stage, small enough to stay in cache.
-const BLOCK_ROWS: usize = 4;
+pub(crate) const BLOCK_ROWS: usize = 4;
 
 /// The inputs every stage reads.
 pub(crate) struct Inputs<'a> {
@@ -102,7 +102,7 @@ pub(crate) struct Buffers {
 }
 
 /// Blocks whose volumes are in use at once in a single pass (stages A, B, C).
-const RING: usize = 3;
+pub(crate) const RING: usize = 3;
 
 /// The disparity map `[y][x]` of the pair.
 pub(crate) fn run(inputs: &Inputs<'_>, paths: Paths, buffers: &mut Buffers) -> Vec<f32> {

@@ -14,6 +14,7 @@ use std::sync::OnceLock;
 
 use tcod_e2e::{path_str, random_bundle, synth_sequence, tcod_binary};
 
+mod bounds;
 mod devices;
 mod locks;
 mod names;
@@ -217,4 +218,9 @@ fn closed_pipes_end_commands_quietly() {
 #[test]
 fn device_indices_are_checked() {
     run_cases(devices::cases());
+}
+
+#[test]
+fn sizes_and_counts_are_bounded_and_checked_against_free_memory() {
+    run_cases(bounds::cases());
 }

@@ -4,7 +4,7 @@
 
 use anyhow::{bail, Context};
 
-use crate::commands::args::{parse_size, Size};
+use crate::commands::args::{parse_size, require_memory, Size};
 use crate::commands::output::{refuse_aliasing, StagedOutput};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -423,9 +423,26 @@ fn print_fits(aligned: &SparselyAligned) {
     }
 }
 
+/// Float planes of the frame size one converted frame holds: colour, depth, ground truth,
+/// flow, the dynamic mask, and the data set's own frame beside a resized one.
+const CONVERT_PLANES: u64 = 12;
+
+/// Fails when converting frames of `size` would need more memory than is free, saying `asked`.
+fn require_frame_memory(asked: &str, (width, height): (usize, usize)) -> anyhow::Result<()> {
+    require_memory(
+        asked,
+        (width as u64)
+            .saturating_mul(height as u64)
+            .saturating_mul(4 * CONVERT_PLANES),
+    )
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if args.size.is_some() && args.from != Dataset::Scannet {
         bail!("--size applies to --from scannet only");
+    }
+    if let Some(size) = args.size {
+        require_frame_memory(&format!("--size {size}"), (size.width, size.height))?;
     }
     let mut inputs: Vec<(&str, &std::path::Path)> = vec![("--input", args.input.as_path())];
     if let Some(dir) = &args.estimated {
@@ -448,6 +465,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             args.input.display()
         )
     })?;
+    // A data set's own frames size the conversion too (ScanNet at --size, checked above).
+    let (width, height) = reader.size();
+    require_frame_memory(
+        &format!(
+            "converting {width}x{height} frames of {}",
+            args.input.display()
+        ),
+        (width, height),
+    )?;
     eprint!("{}", reader.summary());
     // Frames of a data set known to have gaps: named by the summary, and they make the exit
     // status the warnings one, so no script takes a shortened sequence for the whole.

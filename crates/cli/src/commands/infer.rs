@@ -13,7 +13,7 @@ use tcod_fusion::{fuse_frames, FusionConfig, GlobalPointCloud, InputFrame, Onlin
 use tcod_pictures::panels::{write_frame_pictures, FusedMaps};
 use tcod_pictures::video::{mp4_beside, ComparisonVideo, COMPARISON_FILE, FUSED_LABEL};
 
-use crate::commands::args::device_arg;
+use crate::commands::args::{device_arg, require_memory};
 use crate::commands::output::{refuse_aliasing, StagedOutput};
 
 #[derive(clap::Args)]
@@ -53,6 +53,11 @@ pub struct Args {
     force: bool,
 }
 
+/// Float planes of the frame size that fusion holds at its peak: the networks' widest
+/// activations (the estimate `tcod model summary` checks too) and the few frames the fuser keeps
+/// (prior, previous output, α, β, γ, colour).
+const FUSION_PLANES: u64 = 256 + 16;
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 enum Save {
     Exr,
@@ -86,6 +91,18 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     let sequence = Sequence::open(&args.input)
         .with_context(|| format!("opening the sequence {}", args.input.display()))?;
+    // The size sequence.json states sizes every allocation of the run: checked before any
+    // frame is read.
+    let (width, height) = sequence.size();
+    require_memory(
+        &format!(
+            "fusing the {width}x{height} frames of {}",
+            args.input.display()
+        ),
+        (width as u64)
+            .saturating_mul(height as u64)
+            .saturating_mul(4 * FUSION_PLANES),
+    )?;
     // Every frame is checked before the first is fused: a bad frame 90 fails in seconds, not
     // after 89 frames of work.
     sequence

@@ -18,7 +18,11 @@ use tcod_train::samples::SampleGenerator;
 use tcod_train::sources::open_sources;
 use tcod_train::Recipe;
 
-use super::args::{parse_size, Size};
+use super::args::{parse_size, require_memory, Size};
+
+/// Bytes per pixel of one sample: depth, prior depth, ground truth, valid mask, two colour
+/// images (float32) and its contact-sheet panels (8-bit), while it is built and written.
+const SAMPLE_BYTES_PER_PIXEL: u64 = 4 * 10 + 3 * 8;
 
 /// Samples shown in `DIR/contact_sheet.png` (each sample also has its own `sheet.png`).
 const SHEET_SAMPLES: usize = 6;
@@ -68,7 +72,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if !(1..=MAX_SAMPLES).contains(&args.count) {
-        bail!("--count must be between 1 and {MAX_SAMPLES}");
+        bail!("--count {} must be between 1 and {MAX_SAMPLES}", args.count);
     }
     for (name, input) in args
         .sequence
@@ -96,6 +100,18 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             (recipe, args.crop.map(|size| [size.height, size.width]))
         }
     };
+    // Samples are written one at a time, so --count multiplies the disk used, not the memory;
+    // one sample and the sheets kept for the contact sheet are held at once.
+    if let Some([height, width]) = crop.filter(|_| !args.no_augment) {
+        let pixels = (width as u64).saturating_mul(height as u64);
+        require_memory(
+            &match &args.config {
+                Some(path) => format!("crop = [{height}, {width}] of {}", path.display()),
+                None => format!("--crop {width}x{height}"),
+            },
+            pixels.saturating_mul(SAMPLE_BYTES_PER_PIXEL * (1 + SHEET_SAMPLES as u64)),
+        )?;
+    }
     let mut settings = recipe.sample_settings(!args.no_augment);
     settings.crop = if args.no_augment { None } else { crop };
     if let Some(seed) = args.seed {

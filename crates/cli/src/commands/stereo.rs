@@ -3,6 +3,7 @@
 //! right native sequence (tcod synth's `<name>` and `<name>_right`, a Blender render's `left/`
 //! and `right/`), which becomes a native sequence whose `depth/` is the matcher's.
 
+use crate::commands::args::require_memory;
 use crate::commands::output::{refuse_aliasing, StagedOutput};
 use anyhow::{bail, Context};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -144,6 +145,23 @@ pub struct Args {
 /// The default range where the data say nothing.
 const DEFAULT_MAX_DISPARITY: usize = 64;
 
+/// Fails when matching `width`x`height` pairs with `config` would need more memory than is
+/// free, naming the size and the disparity range asked for.
+fn require_matcher_memory(config: &Config, width: usize, height: usize) -> anyhow::Result<()> {
+    let paths = match config.paths {
+        Paths::Four => 4,
+        Paths::Eight => 8,
+    };
+    require_memory(
+        &format!(
+            "matching {width}x{height} pairs over 0 ≤ d < {} ({paths} paths; fewer disparities \
+             or --paths 4 need less)",
+            config.max_disparity
+        ),
+        config.memory_bytes(width, height),
+    )
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     refuse_aliasing(
         &args.out,
@@ -213,6 +231,7 @@ fn run_pair(args: &Args) -> anyhow::Result<ExitCode> {
     };
     let left = read_image(&args.left, "--left")?;
     let right = read_image(&args.right, "--right")?;
+    require_matcher_memory(&config, left.width(), left.height())?;
     let staged = StagedOutput::begin(&args.out, "--out", args.force)?;
     let mut matcher = Matcher::new(config.clone());
     let start = Instant::now();
@@ -297,6 +316,8 @@ fn run_folders(args: &Args) -> anyhow::Result<ExitCode> {
         let right_path = args.right.join(left_path.file_name().expect("named"));
         let left = read_image(left_path, "left image")?;
         let right = read_image(&right_path, "right image")?;
+        // The buffers only grow, so the check is against the largest pair yet.
+        require_matcher_memory(&config, left.width(), left.height())?;
         let start = Instant::now();
         let disparity = match_files(&mut matcher, left_path, &right_path, &left, &right)?;
         matching += start.elapsed();
@@ -384,6 +405,7 @@ fn run_sequences(args: &Args) -> anyhow::Result<ExitCode> {
     };
     let fallback = range_from_truth(&left, focal, baseline)?.unwrap_or(DEFAULT_MAX_DISPARITY);
     let config = args.matcher.config(fallback)?;
+    require_matcher_memory(&config, left.width(), left.height())?;
     let staged = StagedOutput::begin(&args.out, "--out", args.force)?;
     let mut writer = SequenceWriter::create(
         staged.dir(),
