@@ -1,7 +1,8 @@
 //! `tcod convert --from colmap` of text models written as COLMAP's own tools and people write
 //! them: without the (empty) POINTS2D line of each image, with comments and blank lines
 //! between images, or in COLMAP's two-line form. Every image is a frame of the written sequence,
-//! in name order and at its pose; a reader that paired lines would keep half of them.
+//! in name order and at its pose; a reader that paired lines would keep half of them. A scene
+//! missing a frame's depth or image, or a model file, is an error naming it.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -208,5 +209,63 @@ fn every_image_of_a_text_model_is_a_frame_however_images_txt_is_laid_out() {
             .map(|e| format!("{layout:?}: {e}"))
     })
     .collect();
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Converts a COLMAP scene with one file taken away (`break_it`: a frame's depth or image, or
+/// a model file): an error naming it, not a shorter sequence, and nothing written.
+fn broken_scene_is_refused(break_it: &str) -> Result<(), String> {
+    let dir = tempfile::tempdir().unwrap();
+    let (scene, out) = (dir.path().join("scene"), dir.path().join("out"));
+    write_scene(&scene, Layout::NoPoints2d);
+    let name = sequence_json(source())["frames"][2]["name"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let culprit = match break_it {
+        "depth" => scene.join(format!("depth/{name}.npy")),
+        "image" => scene.join(format!("images/{name}.png")),
+        "images.txt" => scene.join("sparse/0/images.txt"),
+        "cameras.txt" => scene.join("sparse/0/cameras.txt"),
+        other => unreachable!("no case {other}"),
+    };
+    std::fs::remove_file(&culprit).unwrap();
+    let output = tcod(&[
+        "convert",
+        "--from",
+        "colmap",
+        "--input",
+        path_str(&scene),
+        "--out",
+        path_str(&out),
+    ]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    if output.status.code() != Some(1) || stderr.contains("panicked") {
+        return Err(format!("exit {:?}: {stderr}", output.status.code()));
+    }
+    // A depth map may have any of several extensions, so its folder and frame name it.
+    let names: Vec<String> = match break_it {
+        "depth" => vec![path_str(&scene.join("depth")).into(), name],
+        _ => vec![culprit.file_name().unwrap().to_string_lossy().into_owned()],
+    };
+    if !names.iter().all(|n| stderr.contains(n.as_str())) {
+        return Err(format!("does not name {names:?}: {stderr}"));
+    }
+    if out.exists() {
+        return Err("a sequence was written".into());
+    }
+    Ok(())
+}
+
+#[test]
+fn a_scene_missing_a_frames_file_or_a_model_file_is_an_error_naming_it() {
+    let failures: Vec<String> = ["depth", "image", "images.txt", "cameras.txt"]
+        .into_iter()
+        .filter_map(|what| {
+            broken_scene_is_refused(what)
+                .err()
+                .map(|e| format!("{what}: {e}"))
+        })
+        .collect();
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
