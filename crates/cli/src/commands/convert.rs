@@ -4,7 +4,7 @@
 
 use anyhow::{bail, Context};
 
-use crate::commands::args::{parse_size, Size};
+use crate::commands::args::{parse_size, require_memory, Size};
 use crate::commands::output::{refuse_aliasing, StagedOutput};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -149,7 +149,7 @@ fits the sparse points it observes (the COLMAP model's points3D tracks, or --poi
 coordinates: points3D.{txt,bin}, .ply or `X Y Z` lines, projected into every frame); no ground truth\n\
 is read. Frames with fewer than --min-points are named and kept unscaled or dropped (--below-min);\n\
 --smooth N takes a moving median over ±N frames. The fits and residuals go to SEQ/sparse_alignment.json.\n\n\
-Exit status: 0 when written and the check has no warnings, 3 when written with warnings, 1 on an error.";
+Exit status: 0 when written and the check has no warnings, 3 when written with warnings or with frames of the data set left out (each named), 1 on an error.";
 
 /// Arguments of `tcod convert`.
 #[derive(clap::Args)]
@@ -423,9 +423,26 @@ fn print_fits(aligned: &SparselyAligned) {
     }
 }
 
+/// Float planes of the frame size one converted frame holds: colour, depth, ground truth,
+/// flow, the dynamic mask, and the data set's own frame beside a resized one.
+const CONVERT_PLANES: u64 = 12;
+
+/// Fails when converting frames of `size` would need more memory than is free, saying `asked`.
+fn require_frame_memory(asked: &str, (width, height): (usize, usize)) -> anyhow::Result<()> {
+    require_memory(
+        asked,
+        (width as u64)
+            .saturating_mul(height as u64)
+            .saturating_mul(4 * CONVERT_PLANES),
+    )
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if args.size.is_some() && args.from != Dataset::Scannet {
         bail!("--size applies to --from scannet only");
+    }
+    if let Some(size) = args.size {
+        require_frame_memory(&format!("--size {size}"), (size.width, size.height))?;
     }
     let mut inputs: Vec<(&str, &std::path::Path)> = vec![("--input", args.input.as_path())];
     if let Some(dir) = &args.estimated {
@@ -448,7 +465,19 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             args.input.display()
         )
     })?;
+    // A data set's own frames size the conversion too (ScanNet at --size, checked above).
+    let (width, height) = reader.size();
+    require_frame_memory(
+        &format!(
+            "converting {width}x{height} frames of {}",
+            args.input.display()
+        ),
+        (width, height),
+    )?;
     eprint!("{}", reader.summary());
+    // Frames of a data set known to have gaps: named by the summary, and they make the exit
+    // status the warnings one, so no script takes a shortened sequence for the whole.
+    let dropped = reader.summary().dropped.clone();
     // The matcher's maps live in a temporary folder until the sequence is written.
     let mut _sgm_scratch = None;
     let estimated = match (args.estimator, args.from) {
@@ -581,7 +610,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         })
         .collect();
     println!("            (poses reinterpreted: {})", others.join(", "));
-    if report.warnings.is_empty() {
+    if !dropped.is_empty() {
+        println!(
+            "warning     {} frame(s) of the data set left out: {}",
+            dropped.len(),
+            dropped.join(", ")
+        );
+    }
+    if report.warnings.is_empty() && dropped.is_empty() {
         println!("warnings    none");
         Ok(ExitCode::SUCCESS)
     } else {
