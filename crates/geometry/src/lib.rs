@@ -1,6 +1,7 @@
 //! Geometry for tcod: cameras and conventions, projection, sampling, the splat renderer,
-//! image filters and depth alignment (tiled, and robust over sparse samples). No burn here;
-//! everything is plain Rust on the CPU.
+//! image filters, depth alignment (tiled, and robust over sparse samples) and the run-time
+//! choice of instruction set the CPU kernels share. No burn here; everything is plain Rust on
+//! the CPU.
 
 pub mod alignment;
 pub mod association;
@@ -9,6 +10,7 @@ pub mod filters;
 pub mod flow;
 mod hole_filling;
 pub mod image;
+pub mod isa;
 pub mod projection;
 mod raster;
 pub mod robust_fit;

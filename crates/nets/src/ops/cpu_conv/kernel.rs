@@ -5,54 +5,9 @@
 //! (input channel, kernel row, kernel column) in that order, so they agree bit for bit; they
 //! differ only in how many elements share an instruction.
 
-/// The instruction set a convolution runs on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Isa {
-    /// Plain Rust, `f32::mul_add` (a hardware FMA where the target has one, e.g. aarch64).
-    Portable,
-    /// x86-64 AVX2 with FMA: 8 lanes.
-    Avx2,
-    /// x86-64 AVX-512F: 16 lanes.
-    Avx512,
-}
-
-impl Isa {
-    /// Every instruction set, portable first.
-    pub const ALL: [Isa; 3] = [Isa::Portable, Isa::Avx2, Isa::Avx512];
-
-    /// The widest instruction set this CPU has.
-    pub fn detect() -> Self {
-        [Isa::Avx512, Isa::Avx2]
-            .into_iter()
-            .find(|isa| isa.is_available())
-            .unwrap_or(Isa::Portable)
-    }
-
-    /// Whether this CPU can run it.
-    pub fn is_available(self) -> bool {
-        match self {
-            Isa::Portable => true,
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 => {
-                std::arch::is_x86_feature_detected!("avx2")
-                    && std::arch::is_x86_feature_detected!("fma")
-            }
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 => std::arch::is_x86_feature_detected!("avx512f"),
-            #[cfg(not(target_arch = "x86_64"))]
-            Isa::Avx2 | Isa::Avx512 => false,
-        }
-    }
-
-    /// The name `--help` texts and reports use.
-    pub fn name(self) -> &'static str {
-        match self {
-            Isa::Portable => "portable",
-            Isa::Avx2 => "avx2",
-            Isa::Avx512 => "avx512",
-        }
-    }
-}
+/// The instruction set a convolution runs on (Portable: `f32::mul_add`, a hardware FMA where
+/// the target has one, e.g. aarch64; AVX2 with FMA: 8 lanes; AVX-512F: 16 lanes).
+pub use tcod_geometry::isa::Isa;
 
 /// Calls `x86::$kernel::<K, B, V>` with `K` the compile-time kernel size where it is 1, 3 or 5.
 macro_rules! by_kernel {
