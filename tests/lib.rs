@@ -118,3 +118,56 @@ pub fn read_npy_f32(path: &Path) -> Vec<f32> {
         .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
         .collect()
 }
+
+/// Copies the folder `from` to `to`, recursively (regular files and folders).
+pub fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
+/// Runs the generated cases of a harness on two threads (each case in its own folders, so they
+/// cannot meet) and fails naming every case whose `run` returned `Err`; `what` names the kind
+/// of case in the printed count.
+pub fn run_cases<C: Sync>(
+    what: &str,
+    cases: &[C],
+    name: impl Fn(&C) -> &str + Sync,
+    run: impl Fn(&C) -> Result<(), String> + Sync,
+) {
+    let start = std::time::Instant::now();
+    let failures = std::sync::Mutex::new(Vec::new());
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    std::thread::scope(|scope| {
+        for _ in 0..2 {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                let Some(case) = cases.get(i) else { break };
+                if let Err(problem) = run(case) {
+                    let entry = format!("{}: {problem}", name(case));
+                    failures.lock().unwrap().push(entry);
+                }
+            });
+        }
+    });
+    let failures = failures.into_inner().unwrap();
+    eprintln!(
+        "{} {what} cases in {:.1} s",
+        cases.len(),
+        start.elapsed().as_secs_f64()
+    );
+    assert!(
+        failures.is_empty(),
+        "{} of {} cases failed:\n{}",
+        failures.len(),
+        cases.len(),
+        failures.join("\n")
+    );
+}

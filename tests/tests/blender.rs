@@ -317,6 +317,71 @@ fn the_same_seed_gives_the_same_scene_description() {
 
 /// The trained f32 tensors of a safetensors file, by name: batch norm's running statistics,
 /// which every training forward pass moves whatever the learning rate, are left out.
+/// bad-2 of a matched sequence against its ground truth: the share of pixels with ground truth
+/// whose disparity (focal·baseline/z) is missing or more than 2 px off.
+fn bad2(matched: &Path) -> f64 {
+    let seq = Sequence::open(matched).unwrap();
+    let scale = seq.intrinsics().fx * BASELINE;
+    let (mut bad, mut total) = (0usize, 0usize);
+    for i in 0..seq.frame_count() {
+        let estimate = seq.read_depth(i).unwrap();
+        let truth = seq
+            .read_gt(i)
+            .unwrap()
+            .expect("the render has ground truth");
+        for (&z, &t) in estimate.data().iter().zip(truth.data()) {
+            if !is_valid_depth(t) {
+                continue;
+            }
+            total += 1;
+            let off = !is_valid_depth(z) || (scale / z as f64 - scale / t as f64).abs() > 2.0;
+            bad += usize::from(off);
+        }
+    }
+    bad as f64 / total.max(1) as f64
+}
+
+/// The renders' path-tracing noise differs between the two cameras, so it decides an
+/// unsmoothed census: the matcher measures that and smooths the pairs first (tcod-stereo's
+/// `prefilter`). At this render's 8 samples the measured bad-2 was 87 % unsmoothed (OpenCV's
+/// SGBM 77 %) and 32 % smoothed.
+#[test]
+fn the_matcher_smooths_the_noisy_renders_and_matches_most_of_them() {
+    let Some(seq) = rendered() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str, prefilter: &str| -> (f64, String) {
+        let out = dir.path().join(name);
+        let (left, right) = (seq.join("left"), seq.join("right"));
+        let output = tcod(&[
+            "stereo",
+            "--left",
+            left.to_str().unwrap(),
+            "--right",
+            right.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--prefilter",
+            prefilter,
+        ]);
+        let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
+        assert!(
+            output.status.success(),
+            "tcod stereo --prefilter {prefilter}: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        (bad2(&out), stdout)
+    };
+    let (smoothed, summary) = run("auto", "auto");
+    let (unsmoothed, _) = run("off", "off");
+    eprintln!("bad-2: {smoothed:.3} measured and smoothed, {unsmoothed:.3} unsmoothed");
+    assert!(
+        summary.contains("4 of 4 pairs smoothed before the census"),
+        "{summary}"
+    );
+    assert!(smoothed < 0.5, "bad-2 {smoothed}");
+    assert!(smoothed < unsmoothed - 0.3, "{smoothed} vs {unsmoothed}");
+}
+
 fn safetensors(path: &Path) -> Vec<(String, Vec<f32>)> {
     let bytes = std::fs::read(path).unwrap();
     let header_len = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;

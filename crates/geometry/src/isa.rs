@@ -67,7 +67,12 @@ mod tests {
         assert!(Isa::detect().is_available());
         assert!(Isa::Portable.is_available());
         // Detection picks the widest: nothing wider than it is available.
-        let detected = Isa::ALL.iter().position(|&isa| isa == Isa::detect()).unwrap();
-        assert!(Isa::ALL[detected + 1..].iter().all(|isa| !isa.is_available()));
+        let detected = Isa::ALL
+            .iter()
+            .position(|&isa| isa == Isa::detect())
+            .unwrap();
+        assert!(Isa::ALL[detected + 1..]
+            .iter()
+            .all(|isa| !isa.is_available()));
     }
 }

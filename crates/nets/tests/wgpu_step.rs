@@ -3,18 +3,21 @@
 //! Θ's full-resolution layer norms hold 387,072 values per group (beyond the 2¹⁸ that burn-wgpu
 //! reduces right).
 //!
-//! The step is plain SGD, so the update is the gradient itself and "agree" is well conditioned.
-//! Adam's first step, `−lr·g/(|g| + ε)`, is not: it scales every gradient up to about `±lr`, so
-//! rounding noise in a gradient near zero (a conv bias before a norm that removes its shift)
-//! becomes a full step whose size depends on the backend's summation order. Judged on Adam's
-//! update, Θ agreed within 1.2e-6 on one machine's lavapipe and missed by 5.9e-4 on CI's,
-//! while flex and ndarray (both CPU) disagreed by 1.5e-4 — a measure of the optimiser's
-//! conditioning, not of the backends. Adam itself is elementwise burn code, the same on every
-//! backend.
+//! The step is plain SGD, so the update is the gradient itself. Adam's first step,
+//! `−lr·g/(|g| + ε)`, scales every gradient up to about `±lr`, so rounding noise in a gradient
+//! near zero (a conv bias before a norm that removes its shift) becomes a full step: judged on
+//! Adam's update, Θ missed a bound of 3× the CPU backends' own disagreement on CI's lavapipe
+//! (5.9e-4 against flex, ndarray 1.5e-4). Adam itself is elementwise burn code, the same on
+//! every backend.
 //!
-//! So the loss must agree within 1e-4, and the update (new − old weights, on the scale of the
-//! largest update) within 1e-4 or, where the CPU backends themselves disagree more, within 3×
-//! their disagreement (ndarray is compiled into the workspace's test build).
+//! What "agree" can mean was measured on this step: f32 rounding alone moves it by up to
+//! 5e-3 of the step, by an amount that changes with the initialisation (Φ: flex against
+//! ndarray, two CPU backends, 4.8e-3; wgpu against flex 6e-4 to 2.5e-3, and up to 2.9e-3 in
+//! L2, over the initialisations tried; Θ 2e-6 to 1.1e-4). The initialisation is seeded and
+//! drawn one test at a time, so a run is reproducible. The backend defects this test exists for are far larger (issue 17: burn's
+//! GroupNorm on wgpu 0.56 off, the N·H·W bias sum 6 % off), and every layer form alone is held
+//! to 8e-6 in `wgpu_backward.rs`. So the loss must agree within 1e-4 and the update, by its
+//! largest difference and in L2, within 1e-2 of the step.
 //!
 //! In CI wgpu runs on Mesa's software Vulkan (lavapipe); without an adapter the tests skip.
 #![cfg(feature = "wgpu")]
@@ -24,7 +27,7 @@ mod common;
 use std::collections::BTreeMap;
 
 use burn::module::Module;
-use burn::optim::{GradientsParams, Optimizer, SgdConfig};
+use burn::optim::{GradientsParams, SgdConfig};
 use burn::tensor::{Tensor, TensorData};
 use common::wgpu_device;
 use tcod_nets::losses::{aleatoric, temporal_loss_terms};
@@ -34,12 +37,26 @@ use tcod_nets::{Device, NormKind, SpatialFusionNet, TemporalFusionNet};
 
 const BATCH: usize = 1;
 const SIZE: [usize; 2] = [112, 144];
-/// Relative agreement of the loss and of each updated weight tensor.
-const TOLERANCE: f64 = 1e-4;
+/// Relative agreement of the loss.
+const LOSS_TOLERANCE: f64 = 1e-4;
+/// Agreement of the update, on the scale of the step (the module doc says why).
+const UPDATE_TOLERANCE: f64 = 1e-2;
 /// One: the update is then minus the gradient, far above the weights' own rounding.
 const LEARNING_RATE: f64 = 1.0;
 /// The networks' initialisation (burn-flex's generator), so that runs are reproducible.
 const SEED: u64 = 17;
+
+/// Seeds burn-flex's generator and builds a network from it, one test at a time: the
+/// generator is global, so two tests initialising side by side would draw each other's
+/// numbers and get a different network on every run.
+fn seeded<N>(build: impl FnOnce() -> N) -> N {
+    static GENERATOR: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _turn = GENERATOR
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    Device::flex().seed(SEED);
+    build()
+}
 
 fn field(channels: usize, seed: usize, low: f32, high: f32) -> Vec<f32> {
     let [height, width] = SIZE;
@@ -109,26 +126,20 @@ fn update_difference(
     difference as f64 / scale.max(1e-30) as f64
 }
 
-/// The CPU backends' own disagreement on the step: ndarray's update against flex's.
-#[cfg(feature = "ndarray")]
-#[allow(deprecated)] // burn-ndarray is deprecated, and it is the independent CPU backend we have
-fn cpu_disagreement(
+/// ‖Δa − Δb‖₂ / ‖Δb‖₂ over every weight: the two steps' distance relative to the step's length.
+fn update_l2_difference(
     old: &BTreeMap<String, HostTensor>,
-    flex: &BTreeMap<String, HostTensor>,
-    ndarray_step: impl FnOnce(&Device) -> (f64, BTreeMap<String, HostTensor>),
+    a: &BTreeMap<String, HostTensor>,
+    b: &BTreeMap<String, HostTensor>,
 ) -> f64 {
-    let (_, ndarray) = ndarray_step(&Device::ndarray());
-    update_difference(old, &ndarray, flex)
-}
-
-#[cfg(not(feature = "ndarray"))]
-fn cpu_disagreement(
-    _: &BTreeMap<String, HostTensor>,
-    _: &BTreeMap<String, HostTensor>,
-    _: impl FnOnce(&Device) -> (f64, BTreeMap<String, HostTensor>),
-) -> f64 {
-    eprintln!("note: ndarray not compiled in; the update must agree within 1e-4");
-    0.0
+    let (mut difference, mut length) = (0f64, 0f64);
+    for (key, x) in a {
+        for ((p, q), o) in x.data.iter().zip(&b[key].data).zip(&old[key].data) {
+            difference += ((p - q) as f64).powi(2);
+            length += ((q - o) as f64).powi(2);
+        }
+    }
+    (difference / length.max(1e-300)).sqrt()
 }
 
 /// Checks one network's step on wgpu against flex and prints the figures.
@@ -141,31 +152,24 @@ fn check_step<N: Clone>(
 ) {
     let initial = saved(|path| save(&net, path));
     let (loss_flex, weights_flex) = step(net.clone(), &Device::flex());
-    let (loss_wgpu, weights_wgpu) = step(net.clone(), wgpu);
+    let (loss_wgpu, weights_wgpu) = step(net, wgpu);
     let loss_difference = relative(loss_wgpu, loss_flex);
     let update = update_difference(&initial, &weights_wgpu, &weights_flex);
-    // The (slow) ndarray step only when the strict bound is missed.
-    let floor = if update > TOLERANCE {
-        cpu_disagreement(&initial, &weights_flex, |device| step(net, device))
-    } else {
-        0.0
-    };
+    let update_l2 = update_l2_difference(&initial, &weights_wgpu, &weights_flex);
     let (weight_difference, key) = worst_tensor_difference(&weights_wgpu, &weights_flex);
     eprintln!(
         "{name} step: loss {loss_flex:.6} (flex) vs {loss_wgpu:.6} (wgpu), relative \
-         {loss_difference:.2e}; update wgpu vs flex {update:.2e}, ndarray vs flex {floor:.2e} \
-         (0: not needed); \
-         worst weight tensor {key}: {weight_difference:.2e}"
+         {loss_difference:.2e}; update wgpu vs flex {update:.2e} (largest), {update_l2:.2e} \
+         (L2); worst weight tensor {key}: {weight_difference:.2e}"
     );
     assert!(
-        loss_difference <= TOLERANCE,
+        loss_difference <= LOSS_TOLERANCE,
         "{name} loss: {loss_difference}"
     );
-    // Never looser than 5e-2 of the step, however far the CPU backends drift apart.
-    let allowed = TOLERANCE.max(3.0 * floor).min(5e-2);
     assert!(
-        update <= allowed,
-        "{name} update differs by {update:.2e} (allowed {allowed:.2e})"
+        update <= UPDATE_TOLERANCE && update_l2 <= UPDATE_TOLERANCE,
+        "{name} update differs by {update:.2e} (largest) and {update_l2:.2e} (L2); allowed \
+         {UPDATE_TOLERANCE:.0e}"
     );
 }
 
@@ -241,8 +245,7 @@ fn phi_step(net: SpatialFusionNet, device: &Device) -> (f64, BTreeMap<String, Ho
 #[test]
 fn a_theta_training_step_on_wgpu_matches_flex() {
     let Some(wgpu) = wgpu_device() else { return };
-    Device::flex().seed(SEED);
-    let net = TemporalFusionNet::new(NormKind::Layer, &Device::flex());
+    let net = seeded(|| TemporalFusionNet::new(NormKind::Layer, &Device::flex()));
     let save = |net: &TemporalFusionNet, path: &std::path::Path| {
         net.save_safetensors(path, SafetensorsOptions::default())
             .unwrap()
@@ -253,8 +256,7 @@ fn a_theta_training_step_on_wgpu_matches_flex() {
 #[test]
 fn a_phi_training_step_on_wgpu_matches_flex() {
     let Some(wgpu) = wgpu_device() else { return };
-    Device::flex().seed(SEED);
-    let net = SpatialFusionNet::new(NormKind::Instance, &Device::flex());
+    let net = seeded(|| SpatialFusionNet::new(NormKind::Instance, &Device::flex()));
     let save = |net: &SpatialFusionNet, path: &std::path::Path| {
         net.save_safetensors(path, SafetensorsOptions::default())
             .unwrap()

@@ -2,6 +2,7 @@
 //! are census Hamming distances (0–24 for 5×5, 0–48 for 7×7), so P1 and P2 are in those units.
 
 use crate::error::StereoError;
+use crate::prefilter::{Prefilter, MAX_SIGMA};
 
 /// Which aggregation paths run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -41,6 +42,9 @@ impl Census {
 /// Every parameter of the semi-global matcher.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Config {
+    /// Smoothing of both images before the census ([`crate::prefilter`]). Default
+    /// [`Prefilter::Auto`]: measured per pair, so noisy renders are smoothed and clean pairs not.
+    pub prefilter: Prefilter,
     /// Disparities searched: `0 ≤ d < max_disparity` (OpenCV's `numDisparities`). Default 64.
     pub max_disparity: usize,
     /// Census window of the matching cost. Default 7×7.
@@ -75,6 +79,7 @@ pub struct Config {
 impl Default for Config {
     fn default() -> Self {
         Self {
+            prefilter: Prefilter::Auto,
             max_disparity: 64,
             census: Census::Seven,
             paths: Paths::Eight,
@@ -131,6 +136,15 @@ impl Config {
             return Err(StereoError::DisparityRangeTooLarge(self.max_disparity));
         }
         let setting = |name, value: String, why| Err(StereoError::Setting { name, value, why });
+        if let Prefilter::Gaussian(sigma) = self.prefilter {
+            if !(sigma > 0.0 && sigma <= MAX_SIGMA) {
+                return setting(
+                    "prefilter",
+                    sigma.to_string(),
+                    "a σ above 0 and at most 8 px",
+                );
+            }
+        }
         if self.p2 > 4000 {
             return setting("p2", self.p2.to_string(), "at most 4000");
         }

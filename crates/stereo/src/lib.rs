@@ -2,6 +2,8 @@
 //! images of one camera rig, rows aligned, so the match of left pixel (x, y) is right pixel
 //! (x − d, y) with disparity d ≥ 0. The steps, one module each:
 //!
+//! 0. [`prefilter`]: both images smoothed where noise would decide the census (measured per
+//!    pair by default);
 //! 1. [`census`]: each image becomes census bit strings (5×5 or 7×7 window);
 //! 2. [`cost`]: the cost volume, Hamming distances in bytes for `0 ≤ d < max_disparity`;
 //! 3. `aggregate`: path costs along 4 or 8 directions with P1 and an intensity-adaptive P2,
@@ -22,6 +24,7 @@ pub mod depth;
 pub mod error;
 mod isa;
 mod pipeline;
+pub mod prefilter;
 pub mod refine;
 pub mod rig;
 pub mod score;
@@ -34,6 +37,7 @@ pub use config::{Census, Config, Paths, MAX_DISPARITY_RANGE};
 pub use depth::{depth_to_disparity, disparity_range_for, disparity_to_depth};
 pub use error::StereoError;
 pub use isa::Isa;
+pub use prefilter::Prefilter;
 pub use rig::baseline_from_poses;
 pub use score::{score, Scores};
 
@@ -80,6 +84,7 @@ pub struct Matcher {
     config: Config,
     isa: Isa,
     buffers: pipeline::Buffers,
+    last_sigma: Option<f32>,
 }
 
 impl Matcher {
@@ -94,12 +99,18 @@ impl Matcher {
             config,
             isa,
             buffers: pipeline::Buffers::default(),
+            last_sigma: None,
         }
     }
 
     /// The settings.
     pub fn config(&self) -> &Config {
         &self.config
+    }
+
+    /// The σ, px, the last pair was smoothed by before the census (`None`: not smoothed).
+    pub fn last_prefilter_sigma(&self) -> Option<f32> {
+        self.last_sigma
     }
 
     /// The left image's disparity, px (0 = invalid), of a rectified 8-bit pair with 1 or 3
@@ -119,11 +130,26 @@ impl Matcher {
                 right_height: right.height(),
             });
         }
-        let left = prepare(left, "left")?;
-        let right = prepare(right, "right")?;
+        let mut left = prepare(left, "left")?;
+        let mut right = prepare(right, "right")?;
         let (width, height) = left.size();
-        let left_census = census::census_transform(isa, &left, config.census);
-        let right_census = census::census_transform(isa, &right, config.census);
+        let mut left_census = census::census_transform(isa, &left, config.census);
+        let mut right_census = census::census_transform(isa, &right, config.census);
+        self.last_sigma = prefilter::sigma_for(config.prefilter, || {
+            prefilter::median_match_distance(
+                &left_census,
+                &right_census,
+                width,
+                config.max_disparity,
+                config.census.max_cost(),
+            )
+        });
+        if let Some(sigma) = self.last_sigma {
+            left = prefilter::gaussian_blur(&left, sigma);
+            right = prefilter::gaussian_blur(&right, sigma);
+            left_census = census::census_transform(isa, &left, config.census);
+            right_census = census::census_transform(isa, &right, config.census);
+        }
         let p2_by_step = config.p2_table();
         let inputs = pipeline::Inputs {
             isa,

@@ -10,9 +10,8 @@ use std::collections::BTreeMap;
 use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
-use std::time::Instant;
 
-use tcod_e2e::{run_ok, tcod_binary};
+use tcod_e2e::{copy_dir, run_ok, tcod_binary};
 
 mod arguments;
 mod models;
@@ -62,19 +61,6 @@ fn fixture() -> &'static Fixture {
             _dir: dir,
         }
     })
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), target).unwrap();
-        }
-    }
 }
 
 /// A hash of every file under `root` (regular files by content, others by kind and target).
@@ -148,35 +134,12 @@ fn case(
 
 /// Runs the cases (on two threads) and fails with every case that misbehaved.
 fn run_cases(cases: Vec<Case>) {
-    let start = Instant::now();
-    let count = cases.len();
     let fixture = fixture();
-    let failures = std::sync::Mutex::new(Vec::new());
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    std::thread::scope(|scope| {
-        for _ in 0..2 {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                let Some(case) = cases.get(i) else { break };
-                if let Err(problem) = run_case(case, fixture) {
-                    failures
-                        .lock()
-                        .unwrap()
-                        .push(format!("{}: {problem}", case.name));
-                }
-            });
-        }
-    });
-    let failures = failures.into_inner().unwrap();
-    eprintln!(
-        "{count} bad-input cases in {:.1} s",
-        start.elapsed().as_secs_f64()
-    );
-    assert!(
-        failures.is_empty(),
-        "{} of {count} cases failed:\n{}",
-        failures.len(),
-        failures.join("\n")
+    tcod_e2e::run_cases(
+        "bad-input",
+        &cases,
+        |case| &case.name,
+        |case| run_case(case, fixture),
     );
 }
 

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::OnceLock;
 
-use tcod_e2e::{synth_sequence, tcod_binary};
+use tcod_e2e::{copy_dir, synth_sequence, tcod_binary};
 
 mod colmap_convert;
 mod frame_files;
@@ -24,19 +24,6 @@ fn sequence() -> &'static Path {
             (dir, sequence)
         })
         .1
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), target).unwrap();
-        }
-    }
 }
 
 /// One case: what it does to the copy, the file stderr must name and the words it must say.
@@ -72,17 +59,10 @@ fn run_case(case: &Case) -> Result<(), String> {
 
 #[test]
 fn broken_frame_files_are_errors_naming_the_file() {
-    let cases = frame_files::cases();
-    let count = cases.len();
-    let failures: Vec<String> = cases
-        .iter()
-        .filter_map(|case| run_case(case).err().map(|e| format!("{}: {e}", case.name)))
-        .collect();
-    assert!(
-        failures.is_empty(),
-        "{} of {count} cases failed:\n{}",
-        failures.len(),
-        failures.join("\n")
+    tcod_e2e::run_cases(
+        "frame-file",
+        &frame_files::cases(),
+        |case| &case.name,
+        run_case,
     );
-    eprintln!("{count} cases passed");
 }

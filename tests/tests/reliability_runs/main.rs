@@ -13,9 +13,8 @@ use std::collections::BTreeMap;
 use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
-use std::time::Instant;
 
-use tcod_e2e::{path_str, run_ok, tcod_binary};
+use tcod_e2e::{copy_dir, path_str, run_ok, tcod_binary};
 
 mod bounds;
 mod checkpoints;
@@ -336,19 +335,6 @@ fn log_matches(run: &Path, steps: usize, expected: Option<&Path>) -> Result<(), 
     Ok(())
 }
 
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), target).unwrap();
-        }
-    }
-}
-
 /// A copy of a finished run in `dir` as a run interrupted after its last checkpoint: without
 /// final/.
 fn interrupted_copy(run: &Path, dir: &Path, name: &str) -> PathBuf {
@@ -379,35 +365,14 @@ fn case(
 
 /// Runs the cases on two threads and fails with every case that misbehaved.
 fn run_cases(cases: Vec<Case>) {
-    let start = Instant::now();
-    let count = cases.len();
     fixture();
-    let failures = std::sync::Mutex::new(Vec::new());
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    std::thread::scope(|scope| {
-        for _ in 0..2 {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                let Some(case) = cases.get(i) else { break };
-                let dir = tempfile::tempdir().unwrap();
-                if let Err(problem) = (case.run)(dir.path()) {
-                    failures
-                        .lock()
-                        .unwrap()
-                        .push(format!("{}: {problem}", case.name));
-                }
-            });
-        }
-    });
-    let failures = failures.into_inner().unwrap();
-    eprintln!(
-        "{count} run-folder cases in {:.1} s",
-        start.elapsed().as_secs_f64()
-    );
-    assert!(
-        failures.is_empty(),
-        "{} of {count} cases failed:\n{}",
-        failures.len(),
-        failures.join("\n")
+    tcod_e2e::run_cases(
+        "run-folder",
+        &cases,
+        |case| &case.name,
+        |case| {
+            let dir = tempfile::tempdir().unwrap();
+            (case.run)(dir.path())
+        },
     );
 }

@@ -166,33 +166,16 @@ fn case(
 
 /// Runs the cases on two threads and fails with every one that misbehaved.
 fn run_cases(cases: Vec<Case>) {
-    let count = cases.len();
     fixture();
-    let failures = std::sync::Mutex::new(Vec::new());
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    std::thread::scope(|scope| {
-        for _ in 0..2 {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                let Some(case) = cases.get(i) else { break };
-                let dir = tempfile::tempdir().unwrap();
-                if let Err(problem) = (case.check)(dir.path()) {
-                    failures
-                        .lock()
-                        .unwrap()
-                        .push(format!("{}: {problem}", case.name));
-                }
-            });
-        }
-    });
-    let failures = failures.into_inner().unwrap();
-    assert!(
-        failures.is_empty(),
-        "{} of {count} cases failed:\n{}",
-        failures.len(),
-        failures.join("\n")
+    tcod_e2e::run_cases(
+        "writer",
+        &cases,
+        |case| &case.name,
+        |case| {
+            let dir = tempfile::tempdir().unwrap();
+            (case.check)(dir.path())
+        },
     );
-    eprintln!("{count} cases passed");
 }
 
 #[test]

@@ -68,7 +68,13 @@ fn parse_named_size(
         }
     }
     let (width, height) = (width?, height?);
-    Some(side(width).and_then(|width| Ok(Size { width, height: side(height)? })))
+    let size = || {
+        Ok(Size {
+            width: side(width)?,
+            height: side(height)?,
+        })
+    };
+    Some(size())
 }
 
 /// [`parse_size`] for the commands that read HEIGHTxWIDTH before every size became width first

@@ -15,7 +15,7 @@ use tcod_data::formats::rgb::read_rgb8;
 use tcod_data::{DepthFormat, FrameData, Sequence, SequenceWriter};
 use tcod_geometry::Image;
 use tcod_pictures::disparity::{disparity_picture, DisparityMaps};
-use tcod_stereo::{Census, Config, Matcher, Paths, StereoError};
+use tcod_stereo::{Census, Config, Matcher, Paths, Prefilter, StereoError};
 
 const ABOUT: &str = "\
 Inputs, told apart by what --left and --right name:
@@ -80,6 +80,27 @@ pub struct MatcherArgs {
     /// Regions smaller than this many pixels are invalidated (0: off).
     #[arg(long, default_value_t = Config::default().speckle_size)]
     pub speckle_size: usize,
+    /// Smoothing before the census: `auto` (a Gaussian of σ 2.5 px where the pair's noise
+    /// would decide the census, e.g. path-traced renders; measured per pair), `off`, or a σ in
+    /// pixels (above 0, at most 8).
+    #[arg(long, default_value = "auto", value_parser = parse_prefilter)]
+    pub prefilter: Prefilter,
+}
+
+/// `auto`, `off` or a σ in pixels.
+fn parse_prefilter(text: &str) -> Result<Prefilter, String> {
+    match text.trim().to_ascii_lowercase().as_str() {
+        "auto" => Ok(Prefilter::Auto),
+        "off" | "none" | "0" => Ok(Prefilter::Off),
+        number => number
+            .parse::<f32>()
+            .ok()
+            .filter(|sigma| *sigma > 0.0 && *sigma <= tcod_stereo::prefilter::MAX_SIGMA)
+            .map(Prefilter::Gaussian)
+            .ok_or_else(|| {
+                format!("`{text}` is not auto, off or a σ in pixels above 0 and at most 8")
+            }),
+    }
 }
 
 impl MatcherArgs {
@@ -100,6 +121,7 @@ impl MatcherArgs {
             uniqueness: self.uniqueness,
             lr_max_diff: (!self.no_lr_check).then_some(self.lr_max_diff),
             speckle_size: self.speckle_size,
+            prefilter: self.prefilter,
             ..Config::default()
         };
         config.validate().map_err(|error| match error {
@@ -217,6 +239,17 @@ fn read_image(path: &Path, what: &str) -> anyhow::Result<Image<u8>> {
     read_rgb8(path).with_context(|| format!("{what} {}", path.display()))
 }
 
+/// What the summary says of the pairs smoothed before the census (nothing when none was).
+fn smoothing_note(smoothed: usize, pairs: usize, sigma: Option<f32>) -> String {
+    match (smoothed, sigma) {
+        (0, _) => String::new(),
+        (_, Some(sigma)) if pairs == 1 => {
+            format!(" (smoothed by σ {sigma} px before the census: a noisy pair)")
+        }
+        _ => format!(" ({smoothed} of {pairs} pairs smoothed before the census: noisy)"),
+    }
+}
+
 fn valid_share(disparity: &Image<f32>) -> f64 {
     let valid = disparity.data().iter().filter(|&&d| d > 0.0).count();
     100.0 * valid as f64 / disparity.data().len().max(1) as f64
@@ -257,12 +290,14 @@ fn run_pair(args: &Args) -> anyhow::Result<ExitCode> {
         write_npy(staged.dir().join("depth.npy"), &depth)?;
     }
     staged.commit()?;
+    let sigma = matcher.last_prefilter_sigma();
     println!(
-        "matched {}x{} with {} disparities in {:.1} ms: {:.1} % valid; wrote {}/disparity.npy and disparity.png{}",
+        "matched {}x{} with {} disparities in {:.1} ms{}: {:.1} % valid; wrote {}/disparity.npy and disparity.png{}",
         left.width(),
         left.height(),
         config.max_disparity,
         elapsed.as_secs_f64() * 1e3,
+        smoothing_note(usize::from(sigma.is_some()), 1, sigma),
         valid_share(&disparity),
         args.out.display(),
         if rig.is_some() { " and depth.npy" } else { "" }
@@ -312,6 +347,7 @@ fn run_folders(args: &Args) -> anyhow::Result<ExitCode> {
     let mut matcher = Matcher::new(config.clone());
     let progress = progress_bar(lefts.len() as u64, "stereo");
     let mut matching = Duration::ZERO;
+    let mut smoothed = 0;
     for left_path in &lefts {
         let right_path = args.right.join(left_path.file_name().expect("named"));
         let left = read_image(left_path, "left image")?;
@@ -321,6 +357,7 @@ fn run_folders(args: &Args) -> anyhow::Result<ExitCode> {
         let start = Instant::now();
         let disparity = match_files(&mut matcher, left_path, &right_path, &left, &right)?;
         matching += start.elapsed();
+        smoothed += usize::from(matcher.last_prefilter_sigma().is_some());
         let stem = left_path
             .file_stem()
             .expect("named")
@@ -340,9 +377,10 @@ fn run_folders(args: &Args) -> anyhow::Result<ExitCode> {
     staged.commit()?;
     progress.finish_and_clear();
     println!(
-        "matched {} pairs ({:.1} ms per pair in the matcher) into {}",
+        "matched {} pairs ({:.1} ms per pair in the matcher{}) into {}",
         lefts.len(),
         matching.as_secs_f64() * 1e3 / lefts.len() as f64,
+        smoothing_note(smoothed, lefts.len(), None),
         args.out.display()
     );
     Ok(ExitCode::SUCCESS)
@@ -434,6 +472,7 @@ fn run_sequences(args: &Args) -> anyhow::Result<ExitCode> {
     let progress = progress_bar(left.frame_count() as u64, "stereo");
     let mut matching = Duration::ZERO;
     let mut valid = 0.0;
+    let mut smoothed = 0;
     for i in 0..left.frame_count() {
         let left_rgb = left.read_rgb8(i)?;
         let right_rgb = right.read_rgb8(i)?;
@@ -446,6 +485,7 @@ fn run_sequences(args: &Args) -> anyhow::Result<ExitCode> {
             &right_rgb,
         )?;
         matching += start.elapsed();
+        smoothed += usize::from(matcher.last_prefilter_sigma().is_some());
         valid += valid_share(&disparity);
         let depth = tcod_stereo::disparity_to_depth(&disparity, focal, baseline)
             .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -492,11 +532,12 @@ fn run_sequences(args: &Args) -> anyhow::Result<ExitCode> {
     progress.finish_and_clear();
     let frames = left.frame_count();
     println!(
-        "wrote {} ({} frames, {:.1} % valid on average, {:.1} ms per frame in the matcher)",
+        "wrote {} ({} frames, {:.1} % valid on average, {:.1} ms per frame in the matcher{})",
         args.out.display(),
         frames,
         valid / frames as f64,
-        matching.as_secs_f64() * 1e3 / frames as f64
+        matching.as_secs_f64() * 1e3 / frames as f64,
+        smoothing_note(smoothed, frames, None)
     );
     Ok(ExitCode::SUCCESS)
 }
