@@ -554,7 +554,11 @@ pub fn estimate_folder(
 )> {
     use tcod_data::datasets::estimated::{DepthEncoding, EstimatedFolder};
     let scratch = tempfile::tempdir().context("a temporary folder for the matcher's output")?;
-    let mut matcher = Matcher::new(Config::with_max_disparity(max_disparity));
+    let config = Config::with_max_disparity(max_disparity);
+    config.validate().map_err(|error| {
+        anyhow::anyhow!("the stereo matcher for {}: {error}", pairs.description)
+    })?;
+    let mut matcher = Matcher::new(config.clone());
     eprintln!(
         "  stereo matcher: {} (0 ≤ d < {max_disparity}, 8 paths)",
         pairs.description
@@ -564,6 +568,8 @@ pub fn estimate_folder(
     for frame in &pairs.frames {
         let left = read_image(&frame.left, "left image")?;
         let right = read_image(&frame.right, "right image")?;
+        // The buffers only grow, so the check is against the largest pair yet.
+        require_matcher_memory(&config, left.width(), left.height())?;
         let disparity = match_files(&mut matcher, &frame.left, &frame.right, &left, &right)?;
         write_npy(
             scratch.path().join(format!("{}.npy", frame.name)),
