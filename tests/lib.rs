@@ -171,3 +171,31 @@ pub fn run_cases<C: Sync>(
         failures.join("\n")
     );
 }
+
+/// A hash of every file under `root`, by path, so a test can tell that nothing was changed, added
+/// or lost (regular files by content, others by kind and target).
+pub fn snapshot(root: &Path) -> std::collections::BTreeMap<PathBuf, u64> {
+    use std::hash::{Hash, Hasher};
+    let mut out = std::collections::BTreeMap::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(path) = stack.pop() {
+        let Ok(meta) = std::fs::symlink_metadata(&path) else {
+            continue;
+        };
+        let mut hasher = std::collections::hash_map::DefaultHasher::new();
+        if meta.is_dir() {
+            for entry in std::fs::read_dir(&path).unwrap() {
+                stack.push(entry.unwrap().path());
+            }
+            "dir".hash(&mut hasher);
+        } else if meta.file_type().is_symlink() {
+            std::fs::read_link(&path).unwrap().hash(&mut hasher);
+        } else if meta.is_file() {
+            std::fs::read(&path).unwrap().hash(&mut hasher);
+        } else {
+            "special".hash(&mut hasher);
+        }
+        out.insert(path, hasher.finish());
+    }
+    out
+}

@@ -6,12 +6,10 @@
 //! One tiny synthetic sequence and one random-weight bundle are made once per test binary; every
 //! case works on its own copy in a temporary folder.
 
-use std::collections::BTreeMap;
-use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use tcod_e2e::{copy_dir, run_ok, tcod_binary};
+use tcod_e2e::{copy_dir, run_ok, snapshot, tcod_binary};
 
 mod arguments;
 mod models;
@@ -61,32 +59,6 @@ fn fixture() -> &'static Fixture {
             _dir: dir,
         }
     })
-}
-
-/// A hash of every file under `root` (regular files by content, others by kind and target).
-fn snapshot(root: &Path) -> BTreeMap<PathBuf, u64> {
-    let mut out = BTreeMap::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(path) = stack.pop() {
-        let Ok(meta) = std::fs::symlink_metadata(&path) else {
-            continue;
-        };
-        let mut hasher = std::collections::hash_map::DefaultHasher::new();
-        if meta.is_dir() {
-            for entry in std::fs::read_dir(&path).unwrap() {
-                stack.push(entry.unwrap().path());
-            }
-            "dir".hash(&mut hasher);
-        } else if meta.file_type().is_symlink() {
-            std::fs::read_link(&path).unwrap().hash(&mut hasher);
-        } else if meta.is_file() {
-            std::fs::read(&path).unwrap().hash(&mut hasher);
-        } else {
-            "special".hash(&mut hasher);
-        }
-        out.insert(path, hasher.finish());
-    }
-    out
 }
 
 /// One bad input: the command line (`{seq}`, `{bundle}`, `{dir}` are replaced by the case's

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 use std::time::Instant;
 
-use tcod_e2e::{copy_dir, path_str, run_ok, tcod_binary};
+use tcod_e2e::{copy_dir, path_str, run_ok, snapshot, tcod_binary};
 
 mod bounds;
 mod checkpoints;
@@ -257,30 +257,6 @@ fn expect(outcome: &Outcome, code: i32, subjects: &[&str]) -> Result<(), String>
         }
     }
     Ok(())
-}
-
-/// A hash of every file under `root` by its bytes.
-fn snapshot(root: &Path) -> BTreeMap<PathBuf, u64> {
-    let mut out = BTreeMap::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(path) = stack.pop() {
-        let Ok(meta) = std::fs::symlink_metadata(&path) else {
-            continue;
-        };
-        let mut hasher = std::collections::hash_map::DefaultHasher::new();
-        if meta.is_dir() {
-            for entry in std::fs::read_dir(&path).unwrap() {
-                stack.push(entry.unwrap().path());
-            }
-            "dir".hash(&mut hasher);
-        } else if meta.is_file() {
-            std::fs::read(&path).unwrap().hash(&mut hasher);
-        } else {
-            "special".hash(&mut hasher);
-        }
-        out.insert(path, hasher.finish());
-    }
-    out
 }
 
 /// Every file of `before` is still there with the same bytes, and no file was added.
