@@ -41,9 +41,11 @@ pub const NOISY_PAIR_SIGMA: f32 = 2.5;
 /// The largest σ a [`Prefilter::Gaussian`] may have.
 pub const MAX_SIGMA: f32 = 8.0;
 
-/// Every how many rows the measurement samples (the statistic is a median, so a quarter of the
-/// rows gives it to within a bit).
-const SAMPLED_ROW_STEP: usize = 4;
+/// The measurement samples every 16th row and every 2nd column: the statistic is a median, so
+/// a few thousand pixels give it to within a bit, and sampling every 4th row of a 640×480 pair
+/// with 128 disparities cost 13–15 ms, a fifth of the matcher's time (`tcod bench stereo`).
+const SAMPLED_ROW_STEP: usize = 16;
+const SAMPLED_COLUMN_STEP: usize = 2;
 
 /// The median over sampled pixels of `min_d popcount(left[x] ^ right[x − d])`, as a fraction of
 /// `bits`, over the pixels with the whole range `0 ≤ d < disparities` in the image (all pixels,
@@ -65,7 +67,7 @@ pub fn median_match_distance(
         .zip(right_census.par_chunks(width))
         .step_by(SAMPLED_ROW_STEP)
         .flat_map_iter(|(left, right)| {
-            (first..width).map(move |x| {
+            (first..width).step_by(SAMPLED_COLUMN_STEP).map(move |x| {
                 let reachable = disparities.min(x + 1);
                 (0..reachable)
                     .map(|d| (left[x] ^ right[x - d]).count_ones())
