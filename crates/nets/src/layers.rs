@@ -15,7 +15,7 @@ use burn::tensor::ops::MaxPoolOptions;
 use burn::tensor::{Device, Tensor};
 use std::sync::Arc;
 
-use crate::ops::{cpu_conv, gather};
+use crate::ops::{cpu_conv, gather, train_resize};
 use crate::profile::{observe_module, observe_op, op_label, record, step};
 
 pub use crate::ops::batch_norm::BatchNorm;
@@ -204,13 +204,16 @@ fn max_pool3(x: Tensor<4>) -> Tensor<4> {
     )
 }
 
-/// Bilinear resampling to `size` = `[height, width]`: [`cpu_conv`]'s kernel on
-/// burn-flex outside autodiff, [`gather::resize_bilinear`] otherwise.
+/// Bilinear resampling to `size` = `[height, width]`: [`cpu_conv`]'s kernel on burn-flex
+/// outside autodiff, [`train_resize`]'s (the same forward, tcod's backward) under autodiff on
+/// burn-flex, [`gather::resize_bilinear`] otherwise.
 pub fn resize_bilinear(x: Tensor<4>, size: [usize; 2], align_corners: bool) -> Tensor<4> {
-    match cpu_conv::flex::try_resize_bilinear(x, size, align_corners) {
-        Ok(y) => y,
-        Err(x) => gather::resize_bilinear(x, size, align_corners),
-    }
+    let x = match cpu_conv::flex::try_resize_bilinear(x, size, align_corners) {
+        Ok(y) => return y,
+        Err(x) => x,
+    };
+    train_resize::try_resize_bilinear(x, size, align_corners)
+        .unwrap_or_else(|x| gather::resize_bilinear(x, size, align_corners))
 }
 
 /// `up`: bilinear ×2 (with or without aligned corners).
@@ -224,7 +227,7 @@ pub fn upsample2(x: Tensor<4>, align_corners: bool) -> Tensor<4> {
     };
     let label = op_label(name, &x);
     observe_op("resize", &label, &x, move |x| {
-        gather::resize_bilinear(x, size, align_corners)
+        resize_bilinear(x, size, align_corners)
     });
     record(&label, || resize_bilinear(x, size, align_corners))
 }
@@ -235,7 +238,7 @@ pub fn downsample2(x: Tensor<4>) -> Tensor<4> {
     let size = [height / 2, width / 2];
     let label = op_label("down x1/2", &x);
     observe_op("resize", &label, &x, move |x| {
-        gather::resize_bilinear(x, size, false)
+        resize_bilinear(x, size, false)
     });
     record(&label, || resize_bilinear(x, size, false))
 }
@@ -337,10 +340,32 @@ mod tests {
                     size,
                     align_corners,
                 );
+                // tcod's training resize (train_resize) and its gradient against the index
+                // selections' under the same weighting of the output.
+                let autodiff = Device::flex().autodiff();
+                let weights = random([dims[0], dims[1], size[0], size[1]]).to_data();
+                let gradient_of = |resize: &dyn Fn(Tensor<4>) -> Tensor<4>| {
+                    let x = Tensor::from_data(x.to_data(), &autodiff).require_grad();
+                    let y = resize(x.clone());
+                    let r = Tensor::from_data(weights.clone(), &autodiff);
+                    let gradients = (y.clone() * r).sum().backward();
+                    (y, x.grad(&gradients).expect("a gradient"))
+                };
+                assert!(train_resize::try_resize_bilinear(
+                    Tensor::from_data(x.to_data(), &autodiff),
+                    size,
+                    align_corners
+                )
+                .is_ok());
+                let (trained, trained_grad) =
+                    gradient_of(&|x| resize_bilinear(x, size, align_corners));
+                let (_, gathered_grad) =
+                    gradient_of(&|x| gather::resize_bilinear(x, size, align_corners));
                 for (name, y) in [
                     ("kernel", kernel),
                     ("gather", gathered),
                     ("autodiff", tracked),
+                    ("train_resize", trained),
                 ] {
                     let difference = max_abs_diff(y, expected.clone());
                     assert!(
@@ -348,6 +373,11 @@ mod tests {
                         "{name} {dims:?}→{size:?} {align_corners}: {difference}"
                     );
                 }
+                let difference = max_abs_diff(trained_grad, gathered_grad);
+                assert!(
+                    difference < 1e-5,
+                    "gradient {dims:?}→{size:?} {align_corners}: {difference}"
+                );
             }
         }
     }

@@ -7,11 +7,11 @@
 //! | where | path | why |
 //! |---|---|---|
 //! | burn-flex, no autodiff | [`cpu_conv`]'s kernel, padding folded into its staging | burn-flex's im2col + gemm leaves most FMA units idle at 24–96 channels |
-//! | burn-flex, autodiff, few input taps | `matmul_conv` | burn-flex's weight gradient for 2–8 input channels is 5–50× the forward |
-//! | burn-flex, autodiff, otherwise | burn's `Conv2d::forward` | |
+//! | burn-flex, autodiff | [`train_conv`]: the same kernel forward, tcod's input and weight gradients, padding folded | burn-flex has only the forward; its backward falls back to burn's generic ops |
+//! | burn-flex, autodiff, kernels off (`TCOD_CPU_CONV=off`) | burn's `Conv2d::forward` | the comparison |
 //! | any other backend | burn's convolution without bias, the bias expanded explicitly | burn-wgpu's one-axis sum over N·H·W is wrong past 2¹⁸ values (the bias gradient) |
 //!
-//! The reflection of the last three paths is [`reflect_pad1`], by [`gather`]'s index selections.
+//! The reflection of the last two paths is [`reflect_pad1`], by [`gather`]'s index selections.
 
 // The seam hands the caller's tensor back untouched on `Err`; boxing it would cost an
 // allocation per layer for nothing.
@@ -22,20 +22,37 @@ use burn::nn::PaddingConfig2d;
 use burn::tensor::{Device, Tensor};
 
 use super::gather;
-use super::{cpu_conv, matmul_conv};
-use crate::profile::{observe_module, observe_op, op_label, record};
+use super::{cpu_conv, train_conv};
+use crate::profile::{observe_module, observe_op, op_label, record, step};
 
 /// Runs an `rconv`: reflection padding by one pixel, then the unpadded 3×3 convolution.
 pub fn reflect_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
     let label = conv_label(conv, &x);
-    match record(&label, || cpu_conv::flex::try_conv2d(conv, x, true)) {
-        Ok(y) => y,
+    let x = match record(&label, || cpu_conv::flex::try_conv2d(conv, x, true)) {
+        Ok(y) => return y,
+        Err(x) => x,
+    };
+    let observed = step::is_recording().then(|| x.clone());
+    match record(&label, || train_conv::try_conv2d(conv, x, true)) {
+        Ok(y) => {
+            if let Some(x) = observed {
+                observe_module("conv", &label, &x, conv, tracked_reflect_conv);
+            }
+            y
+        }
         Err(x) => {
             let padded = reflect_pad1(x);
             observe_module("conv", &label, &padded, conv, training_conv);
             record(&label, || training_conv(conv, padded))
         }
     }
+}
+
+/// [`train_conv`]'s `rconv`, or padding and burn's where it does not apply (a replay of the
+/// training-step profile).
+fn tracked_reflect_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    train_conv::try_conv2d(conv, x, true)
+        .unwrap_or_else(|x| training_conv(conv, gather::reflect_pad1(x)))
 }
 
 /// Reflection padding by one pixel on every side (PyTorch's `ReflectionPad2d(1)`), as
@@ -54,11 +71,16 @@ pub fn zero_pad_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
         match cpu_conv::flex::try_conv2d(conv, x, false) {
             Ok(y) => y,
             Err(x) => {
-                observe_module("conv", &label, &x, conv, training_conv);
-                training_conv(conv, x)
+                observe_module("conv", &label, &x, conv, tracked_zero_pad_conv);
+                tracked_zero_pad_conv(conv, x)
             }
         }
     })
+}
+
+/// [`train_conv`]'s convolution, or burn's where it does not apply.
+fn tracked_zero_pad_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
+    train_conv::try_conv2d(conv, x, false).unwrap_or_else(|x| training_conv(conv, x))
 }
 
 /// The padding `conv` applies itself, when it is the same on every side (`Same` counts for
@@ -80,9 +102,7 @@ pub(crate) fn own_padding(conv: &Conv2d) -> Option<usize> {
 
 /// The last three paths of the table: everything but the CPU inference kernel.
 fn training_conv(conv: &Conv2d, x: Tensor<4>) -> Tensor<4> {
-    if matmul_conv::applies(conv, &x) {
-        matmul_conv::conv2d(conv, x)
-    } else if x.device().without_autodiff() == Device::flex() {
+    if x.device().without_autodiff() == Device::flex() {
         conv.forward(x)
     } else {
         conv_with_expanded_bias(conv, x)

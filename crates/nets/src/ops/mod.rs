@@ -10,7 +10,8 @@
 //! | [`batch_norm`] | burn's `batch_norm_train` reduces N·H·W per channel in one axis (wrong on wgpu past 2¹⁸) | `batch_norm_statistics_in_training_are_right` | it fails: back to burn's `BatchNorm`, same fields |
 //! | [`conv`] (bias expanded off flex) | burn's conv bias gradient is one N·H·W sum, 6 % off on wgpu over 278,528 values | `per_channel_parameter_gradients_over_more_than_2_18_values` (the conv bias) | its last assertion fails: `Conv2d::forward` everywhere |
 //! | [`gather`] | burn-cubecl's bilinear `interpolate` has no working backward on wgpu (panics); reflect pad by concatenation zeroes a full-size tensor per slice in the backward | `tests/wgpu_backward.rs` and `tests/wgpu_step.rs` run the training forms on wgpu | `interpolate`'s backward runs on wgpu and is no slower on flex (`tcod bench train --profile`) |
-//! | `matmul_conv` | burn-flex computes a weight gradient as a convolution with an H×W "kernel": 5–50× the forward for 2–8 input channels | its unit test matches burn's gradients within 1e-5; `tcod bench train --profile` measures the gain | burn-flex's backward of a few-tap convolution costs ≤ 3× its forward |
+//! | [`train_conv`] | burn-flex 0.22.1 implements only the convolution's forward: under autodiff its gradients run burn's generic ops (the convolutions were about 73 % of Θ's step, their backward three quarters of that) | `tests/train_conv.rs` (every shape's gradients against burn's, bits across ISAs and threads), `tests/train_step.rs` (whole steps) | `TCOD_CPU_CONV=off tcod bench train` is as fast |
+//! | [`train_resize`] | the resizes' index selections scatter per selection in their backward (8 % of Θ's step once the convolutions ran tcod's kernels) | `layers::tests::resizes_match_interpolate_on_every_path` (values and gradients against burn's `interpolate` on flex) | `TCOD_CPU_CONV=off tcod bench train` is as fast |
 //! | [`cpu_conv`] | burn-flex's im2col + gemm leaves most FMA units idle at 24–96 channels (Θ + 2Φ at 512²: 0.59 of PyTorch's time with it) | `tests/cpu_conv.rs` (every shape, ISA against portable, thread counts) | `TCOD_CPU_CONV=off tcod bench nets` is as fast |
 //! | `weights::zip_repair` | the zip crate under burn-store misreads a PyTorch zip whose first directory entry is 76 bytes long (its ZIP64 end records) | `tests/vgg.rs` loads such a file (`../shared/reference/vgg`) only through it | burn-store reads that file directly |
 
@@ -18,5 +19,6 @@ pub mod batch_norm;
 pub mod conv;
 pub mod cpu_conv;
 pub mod gather;
-pub(crate) mod matmul_conv;
 pub mod norm;
+pub mod train_conv;
+pub mod train_resize;

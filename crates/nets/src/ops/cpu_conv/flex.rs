@@ -2,9 +2,10 @@
 //! the max-pool and bilinear resizing): the inputs and weights are read in place from the flex
 //! tensors' storage, and each output vector becomes a flex tensor without a copy.
 //!
-//! Anything else is handed back for burn to run: a tensor on another backend or tracked by
-//! autodiff (training keeps burn's kernels and their backward), a dtype other than f32, a
-//! stride, dilation, group count, kernel or padding the kernel does not cover.
+//! Anything else is handed back: a tensor on another backend or tracked by autodiff (training on
+//! flex takes [`crate::ops::train_conv`] and [`crate::ops::train_resize`], which wrap these
+//! kernels and their gradients as autodiff operations), a dtype other than f32, a stride,
+//! dilation, group count, kernel or padding the kernel does not cover.
 
 // `Err` hands the caller's tensor back untouched for burn to run; boxing it would cost an
 // allocation per layer for nothing.
@@ -63,11 +64,32 @@ fn flex_f32<const D: usize>(tensor: Tensor<D>) -> Option<FlexTensor> {
     if primitive.dtype() != DType::F32 {
         return None;
     }
-    if primitive.as_slice::<f32>().is_some() {
-        Some(primitive)
+    Some(contiguous(primitive))
+}
+
+/// `tensor` with contiguous storage (a view is copied, anything else passed through).
+pub(crate) fn contiguous(tensor: FlexTensor) -> FlexTensor {
+    if tensor.as_slice::<f32>().is_some() {
+        tensor
     } else {
-        Some(primitive.to_contiguous())
+        tensor.to_contiguous()
     }
+}
+
+/// The values of a contiguous f32 flex tensor, as [`contiguous`] leaves it.
+pub(crate) fn values(tensor: &FlexTensor) -> &[f32] {
+    tensor
+        .as_slice::<f32>()
+        .expect("contiguous() leaves an f32 tensor contiguous")
+}
+
+/// A flex tensor of `dims` owning `values` (no copy).
+pub(crate) fn owned(values: Vec<f32>, dims: &[usize]) -> FlexTensor {
+    FlexTensor::new(
+        Bytes::from_elems(values),
+        Layout::contiguous(Shape::from(dims.to_vec())),
+        DType::F32,
+    )
 }
 
 /// `conv` applied to `x`, after one pixel of reflection padding when `reflect` (then the conv
@@ -138,12 +160,7 @@ pub fn try_conv2d(conv: &Conv2d, x: Tensor<4>, reflect: bool) -> Result<Tensor<4
 
 /// A flex tensor of `dims` owning `values` (no copy).
 fn from_vec(values: Vec<f32>, dims: [usize; 4]) -> Tensor<4> {
-    let primitive = FlexTensor::new(
-        Bytes::from_elems(values),
-        Layout::contiguous(Shape::from(dims)),
-        DType::F32,
-    );
-    Tensor::from_primitive::<Flex>(primitive)
+    Tensor::from_primitive::<Flex>(owned(values, &dims))
 }
 
 /// Runs `op` on the planes of `x` (`op(values, planes, height, width)`) when the CPU kernels

@@ -17,16 +17,22 @@
 //! the results agree to f32 rounding.
 //!
 //! [`flex`] is the seam to burn: it reads a flex tensor's storage in place and wraps the result
-//! without a copy; tensors on other backends or under autodiff are left to burn.
+//! without a copy; tensors on other backends or under autodiff are left to the callers. The
+//! training gradients are here too: [`input_grad`] (this kernel on the turned filters) and
+//! [`weight_grad`]; `crate::ops::train_conv` makes them autodiff operations.
 
 pub mod allocator;
 pub mod flex;
+pub mod input_grad;
 mod kernel;
 pub mod resample;
 mod stage;
+pub mod weight_grad;
 
+pub use input_grad::{input_gradient, input_gradient_with};
 pub use kernel::Isa;
 use kernel::Kernel;
+pub use weight_grad::{parameter_gradients, parameter_gradients_with, ParameterGradients};
 
 use rayon::prelude::*;
 
@@ -87,6 +93,16 @@ pub enum ConvError {
         /// Width of the padded input.
         width: usize,
     },
+    /// The padding reaches past the kernel: some outputs read padding only (no network does).
+    #[error(
+        "padding {padding} is not smaller than the kernel {kernel}: no gradient kernel for it"
+    )]
+    PaddingBeyondKernel {
+        /// Pixels of padding on each side.
+        padding: usize,
+        /// Kernel size `k`.
+        kernel: usize,
+    },
     /// A buffer's length does not match the shape.
     #[error("{what} holds {got} values, the shape needs {expected}")]
     Length {
@@ -120,6 +136,12 @@ impl ConvShape {
             self.channels_out * self.channels_in * self.kernel * self.kernel,
             self.batch * self.channels_out * out_height * out_width,
         )
+    }
+
+    /// Whether every kernel of this module (forward and gradients) runs this shape.
+    pub fn is_supported(&self) -> bool {
+        let (input, weight, _) = self.lengths();
+        self.check(input, weight, None).is_ok() && self.padding.pixels() < self.kernel
     }
 
     fn check(&self, input: usize, weight: usize, bias: Option<usize>) -> Result<(), ConvError> {

@@ -163,6 +163,67 @@ pub fn resize_bilinear(
     output
 }
 
+/// The gradient of [`resize_bilinear`] with respect to its input: `planes` planes of
+/// `height × width` from the output gradient `grad` (`planes` planes of `size`). The forward is
+/// `out = R · in · Cᵀ` with the row and column tap matrices `R` and `C`; this is `Rᵀ · grad · C`,
+/// each output row and column adding its two weighted shares to its sources in increasing order,
+/// so the result does not depend on the thread count.
+pub fn resize_bilinear_backward(
+    grad: &[f32],
+    planes: usize,
+    [height, width]: [usize; 2],
+    size: [usize; 2],
+    align_corners: bool,
+) -> Vec<f32> {
+    let [out_height, out_width] = size;
+    assert_eq!(
+        grad.len(),
+        planes * out_height * out_width,
+        "resize gradient length"
+    );
+    assert!(height > 0 && width > 0, "resize of an empty plane");
+    let rows = taps(height, out_height, align_corners);
+    let columns = taps(width, out_width, align_corners);
+    let mut input = vec![0.0f32; planes * height * width];
+    if out_height * out_width == 0 {
+        return input;
+    }
+    let per_task = (MIN_TASK_VALUES / (out_height * out_width)).max(1);
+    input
+        .par_chunks_mut(per_task * height * width)
+        .zip(grad.par_chunks(per_task * out_height * out_width))
+        .for_each(|(in_planes, grad_planes)| {
+            let mut wide = vec![0.0f32; height * out_width];
+            for (plane_in, plane_grad) in in_planes
+                .chunks_exact_mut(height * width)
+                .zip(grad_planes.chunks_exact(out_height * out_width))
+            {
+                wide.fill(0.0);
+                for (grad_row, tap) in plane_grad.chunks_exact(out_width).zip(&rows) {
+                    for (share, weight) in [
+                        (tap.first, tap.first_weight),
+                        (tap.second, tap.second_weight),
+                    ] {
+                        let target = &mut wide[share * out_width..(share + 1) * out_width];
+                        for (t, &g) in target.iter_mut().zip(grad_row) {
+                            *t += g * weight;
+                        }
+                    }
+                }
+                for (row, wide_row) in plane_in
+                    .chunks_exact_mut(width)
+                    .zip(wide.chunks_exact(out_width))
+                {
+                    for (&g, tap) in wide_row.iter().zip(&columns) {
+                        row[tap.first] += g * tap.first_weight;
+                        row[tap.second] += g * tap.second_weight;
+                    }
+                }
+            }
+        });
+    input
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

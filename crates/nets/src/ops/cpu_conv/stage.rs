@@ -27,7 +27,7 @@ pub(super) struct Scratch {
 
 /// How the borders are filled for one image.
 #[derive(Clone, Copy)]
-enum Border {
+pub(super) enum Border {
     Zero,
     Reflect,
     /// Repetition of the edge pixel, on both axes.
@@ -35,7 +35,7 @@ enum Border {
 }
 
 impl Border {
-    fn new(padding: Padding, height: usize, width: usize) -> Self {
+    pub(super) fn new(padding: Padding, height: usize, width: usize) -> Self {
         match padding {
             Padding::Zero(_) => Border::Zero,
             // A one-pixel side has nothing to reflect; like `layers::reflect_pad1`, the
@@ -48,7 +48,7 @@ impl Border {
     /// Where row or column `index` of a padded axis (`-pad ..< size + pad`) comes from;
     /// `None` for a zero.
     #[inline]
-    fn source(self, index: isize, size: usize) -> Option<usize> {
+    pub(super) fn source(self, index: isize, size: usize) -> Option<usize> {
         let last = size as isize - 1;
         if (0..=last).contains(&index) {
             return Some(index as usize);
@@ -57,6 +57,34 @@ impl Border {
             Border::Zero => None,
             Border::Edge => Some(index.clamp(0, last) as usize),
             Border::Reflect => Some(if index < 0 { -index } else { 2 * last - index } as usize),
+        }
+    }
+}
+
+/// Fills `rows` (whole rows of the padded width) with the padded rows of `plane` (one channel
+/// of one image) from padded row `first_row` on: the band's staging, one plane at a time.
+pub(super) fn stage_rows(
+    shape: &ConvShape,
+    border: Border,
+    plane: &[f32],
+    first_row: usize,
+    rows: &mut [f32],
+) {
+    let pad = shape.padding.pixels();
+    let (height, width) = (shape.height, shape.width);
+    let padded_width = width + 2 * pad;
+    for (r, row) in rows.chunks_exact_mut(padded_width).enumerate() {
+        let y = (first_row + r) as isize - pad as isize;
+        let Some(y) = border.source(y, height) else {
+            row.fill(0.0);
+            continue;
+        };
+        let src = &plane[y * width..(y + 1) * width];
+        row[pad..pad + width].copy_from_slice(src);
+        for x in (0..pad).chain(pad + width..padded_width) {
+            row[x] = border
+                .source(x as isize - pad as isize, width)
+                .map_or(0.0, |x| src[x]);
         }
     }
 }
@@ -84,20 +112,7 @@ impl Scratch {
             let plane = &image[channel * height * width..(channel + 1) * height * width];
             let (rows, slack) = staged.split_at_mut(staged_rows * padded_width);
             slack.fill(0.0);
-            for (r, row) in rows.chunks_exact_mut(padded_width).enumerate() {
-                let y = (band.first_row + r) as isize - pad as isize;
-                let Some(y) = border.source(y, height) else {
-                    row.fill(0.0);
-                    continue;
-                };
-                let src = &plane[y * width..(y + 1) * width];
-                row[pad..pad + width].copy_from_slice(src);
-                for x in (0..pad).chain(pad + width..padded_width) {
-                    row[x] = border
-                        .source(x as isize - pad as isize, width)
-                        .map_or(0.0, |x| src[x]);
-                }
-            }
+            stage_rows(shape, border, plane, band.first_row, rows);
         }
     }
 
