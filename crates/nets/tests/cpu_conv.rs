@@ -2,66 +2,19 @@
 //! its fused reflection padding against padding first, its instruction sets against each other
 //! and its results across thread counts.
 
-use std::collections::BTreeSet;
+mod common;
 
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::nn::PaddingConfig2d;
 use burn::tensor::module::{interpolate, max_pool2d};
 use burn::tensor::ops::{InterpolateMode, InterpolateOptions, MaxPoolOptions};
-use burn::tensor::{Distribution, Tensor};
-use tcod_nets::complexity::layers;
-use tcod_nets::input::tensor_to_vec;
+use burn::tensor::Tensor;
+use common::convs::{layer, network_shapes, random, relative_error, values};
 use tcod_nets::layers::{
     downsample2, max_pool, reflect_conv, reflect_pad1, resize_bilinear, upsample2, zero_pad_conv,
 };
 use tcod_nets::ops::cpu_conv::{conv2d, conv2d_with, ConvError, ConvShape, Isa, Padding};
-use tcod_nets::{Device, NetKind};
-
-/// Largest difference over the largest reference magnitude.
-fn relative_error(got: &[f32], reference: &[f32]) -> f32 {
-    assert_eq!(got.len(), reference.len());
-    let scale = reference.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-    let worst = got
-        .iter()
-        .zip(reference)
-        .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
-    worst / scale.max(f32::MIN_POSITIVE)
-}
-
-fn random(dims: [usize; 4], device: &Device) -> Tensor<4> {
-    Tensor::random(dims, Distribution::Normal(0.0, 1.0), device)
-}
-
-fn values<const D: usize>(tensor: Tensor<D>) -> Vec<f32> {
-    tensor_to_vec(tensor).unwrap()
-}
-
-/// A convolution layer as the networks build them: `rconv` (no padding of its own, reflection
-/// outside) or a zero-padded `same_conv`.
-fn layer(channels_in: usize, channels_out: usize, kernel: usize, reflect: bool) -> Conv2d {
-    let padding = if reflect {
-        PaddingConfig2d::Valid
-    } else {
-        let pad = (kernel - 1) / 2;
-        PaddingConfig2d::Explicit(pad, pad, pad, pad)
-    };
-    Conv2dConfig::new([channels_in, channels_out], [kernel, kernel])
-        .with_padding(padding)
-        .init(&Device::flex())
-}
-
-/// Every distinct (in, out, kernel, reflection) of Θ's and Φ's convolutions: the towers'
-/// zero-padded 1×1, 3×3 and 5×5, every `rconv` of the U-Nets and heads.
-fn network_shapes() -> BTreeSet<(usize, usize, usize, bool)> {
-    let mut shapes = BTreeSet::new();
-    for net in [NetKind::Temporal, NetKind::Spatial] {
-        for conv in layers(net).convs {
-            let in_tower = conv.name.starts_with("dfeats") || conv.name.starts_with("cfeats");
-            shapes.insert((conv.channels_in, conv.channels_out, conv.kernel, !in_tower));
-        }
-    }
-    shapes
-}
+use tcod_nets::Device;
 
 /// Burn's convolution of the same layer, padding by burn's own pad first for an `rconv`.
 fn burn_reference(conv: &Conv2d, x: Tensor<4>, reflect: bool) -> Tensor<4> {
@@ -257,7 +210,7 @@ fn every_instruction_set_gives_the_portable_bits() {
 }
 
 #[test]
-fn layers_it_does_not_cover_and_autodiff_go_to_burn() {
+fn layers_it_does_not_cover_go_to_burn_and_autodiff_keeps_its_gradients() {
     let device = Device::flex();
     // Stride 2: not covered, burn's result exactly.
     let strided = Conv2dConfig::new([3, 4], [3, 3])
@@ -269,7 +222,7 @@ fn layers_it_does_not_cover_and_autodiff_go_to_burn() {
         values(zero_pad_conv(&strided, x.clone())),
         values(strided.forward(x))
     );
-    // Under autodiff the seam keeps burn's kernels, so gradients flow.
+    // Under autodiff the seam hands over to the training kernels (tests/train_conv.rs).
     let autodiff = device.clone().autodiff();
     let conv = Conv2dConfig::new([2, 3], [3, 3]).init(&autodiff);
     let x = random([1, 2, 5, 6], &autodiff).require_grad();

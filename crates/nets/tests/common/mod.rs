@@ -1,6 +1,9 @@
 //! Shared by the nets integration tests: the parity fixtures and tensor helpers.
 #![allow(dead_code)]
 
+pub mod convs;
+pub mod step;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
