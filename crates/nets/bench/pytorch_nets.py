@@ -15,6 +15,7 @@ docs/method.md §3 are a few elementwise passes, a small share of a step).
 """
 
 import argparse
+import resource
 import statistics
 import sys
 import time
@@ -195,7 +196,8 @@ def main():
     nets = [args.net] if args.net else ["temporal", "spatial"]
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, "
           f"{'Adam step' if args.train else 'forward'} at batch {batch}, {width}x{height}")
-    print(f"{'net':<9} {'device':<8} {'size':>9} {'median ms':>10} {'min ms':>9} {'cpu ms':>9}")
+    print(f"{'net':<9} {'device':<8} {'size':>9} {'median ms':>10} {'min ms':>9} {'cpu ms':>9} "
+          f"{'peak MiB':>9}")
     for net in nets:
         model = build(net)
         xs = inputs(net, batch, height, width)
@@ -221,7 +223,11 @@ def main():
 
             median, fastest, cpu = time_runs(args.repeats, forward)
         size = f"{width}x{height}"
-        print(f"{net:<9} {'torch':<8} {size:>9} {median:>10.1f} {fastest:>9.1f} {cpu:>9.1f}")
+        # The process's peak resident memory so far (Linux: KiB): with --net, that one
+        # network's steps, as `tcod bench train` reports its own.
+        peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(f"{net:<9} {'torch':<8} {size:>9} {median:>10.1f} {fastest:>9.1f} {cpu:>9.1f} "
+              f"{peak_mib:>9.0f}")
 
 
 if __name__ == "__main__":

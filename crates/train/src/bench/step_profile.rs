@@ -222,11 +222,16 @@ mod tests {
         };
         let profile = profile_train_step(&options, |_| {}).unwrap();
         assert!(profile.forward_ms > 0.0 && profile.backward_ms > 0.0);
-        // Φ at 32×32: convolutions, norms, pads, pools, resizes, cats and ReLUs all appear,
-        // and every layer was called at least once with positive times.
-        for family in ["conv", "norm", "pad", "pool", "resize", "cat", "activation"] {
+        // Φ at 32×32: convolutions, norms, pools, resizes, cats and ReLUs all appear, and every
+        // layer was called at least once with positive times. No pad: on flex the reflection
+        // is folded into tcod's training convolution (nets' ops/train_conv).
+        for family in ["conv", "norm", "pool", "resize", "cat", "activation"] {
             assert!(profile.families().contains(&family), "{family} missing");
         }
+        assert!(
+            !profile.families().contains(&"pad"),
+            "a separate pad on flex"
+        );
         assert!(profile
             .layers
             .iter()
