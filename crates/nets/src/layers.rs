@@ -15,7 +15,7 @@ use burn::tensor::ops::MaxPoolOptions;
 use burn::tensor::{Device, Tensor};
 use std::sync::Arc;
 
-use crate::ops::{cpu_conv, gather, train_resize};
+use crate::ops::{cpu_conv, gather, train_activation, train_norm, train_pool, train_resize};
 use crate::profile::{observe_module, observe_op, op_label, record, step};
 
 pub use crate::ops::batch_norm::BatchNorm;
@@ -66,18 +66,56 @@ pub fn concat_channels(tensors: Vec<Tensor<4>>) -> Tensor<4> {
     Tensor::cat(tensors, 1)
 }
 
-/// ReLU, timed by `--profile` of the training step.
+/// ReLU ([`train_activation`]'s in training on burn-flex, burn's otherwise), timed by
+/// `--profile` of the training step.
 pub fn relu_layer(x: Tensor<4>) -> Tensor<4> {
+    let relu_any = |x| train_activation::try_leaky_relu(x, 0.0).unwrap_or_else(relu);
     // The label is built only while recording: activations run after every convolution.
     if step::is_recording() {
-        observe_op("activation", &op_label("relu", &x), &x, relu);
+        observe_op("activation", &op_label("relu", &x), &x, relu_any);
     }
-    relu(x)
+    relu_any(x)
+}
+
+/// `norm`, then a ReLU when `relu` (the pairs of every U-Net level and of Θ's head): one tcod
+/// operation in training on burn-flex ([`train_norm`]), the norm and [`relu_layer`] otherwise.
+pub fn norm_relu(norm: &GroupNorm, x: Tensor<4>, relu: bool) -> Tensor<4> {
+    if !train_norm::applies(norm, &x) {
+        let y = norm.forward(x);
+        return if relu { relu_layer(y) } else { y };
+    }
+    step::observe(
+        "norm",
+        || {
+            let [_, channels, height, width] = x.dims();
+            let then = if relu { " + relu" } else { "" };
+            format!(
+                "{} norm{then} {channels}ch @{width}x{height}",
+                norm.kind.name()
+            )
+        },
+        &[&x],
+        || {
+            let norm = norm.clone();
+            Arc::new(move |mut inputs: Vec<Tensor<4>>| {
+                let x = inputs.remove(0);
+                train_norm::try_group_norm(&norm, x, relu)
+                    .unwrap_or_else(|_| unreachable!("the replay runs where the step ran"))
+            })
+        },
+    );
+    match train_norm::try_group_norm(norm, x, relu) {
+        Ok(y) => y,
+        Err(_) => unreachable!("train_norm::applies said it runs"),
+    }
 }
 
 /// LeakyReLU with [`LEAKY_SLOPE`], timed by `--profile` of the training step.
 pub fn leaky_relu_layer(x: Tensor<4>) -> Tensor<4> {
-    let leaky = |x| leaky_relu(x, LEAKY_SLOPE);
+    let leaky = |x| {
+        train_activation::try_leaky_relu(x, LEAKY_SLOPE as f32)
+            .unwrap_or_else(|x| leaky_relu(x, LEAKY_SLOPE))
+    };
     if step::is_recording() {
         observe_op("activation", &op_label("leaky relu", &x), &x, leaky);
     }
@@ -121,13 +159,8 @@ impl ConvNormPair {
 
     /// Input `[N, i, H, W]`; output `[N, o, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let x = relu_layer(self.norm1.forward(reflect_conv(&self.conv1, x)));
-        let x = self.norm2.forward(reflect_conv(&self.conv2, x));
-        if self.final_relu {
-            relu_layer(x)
-        } else {
-            x
-        }
+        let x = norm_relu(&self.norm1, reflect_conv(&self.conv1, x), true);
+        norm_relu(&self.norm2, reflect_conv(&self.conv2, x), self.final_relu)
     }
 }
 
@@ -186,13 +219,18 @@ fn batch_norm(norm: &BatchNorm, x: Tensor<4>) -> Tensor<4> {
     norm.forward(x)
 }
 
-/// `pool`: max-pool, kernel 3, stride 2, padding 1 (padding never wins the max).
+/// `pool`: max-pool, kernel 3, stride 2, padding 1 (padding never wins the max): [`cpu_conv`]'s
+/// kernel on burn-flex outside autodiff, [`train_pool`]'s under autodiff on burn-flex, burn's
+/// otherwise.
 pub fn max_pool(x: Tensor<4>) -> Tensor<4> {
     let label = op_label("max pool", &x);
-    observe_op("pool", &label, &x, max_pool3);
-    record(&label, || {
-        cpu_conv::flex::try_max_pool(x).unwrap_or_else(max_pool3)
-    })
+    let pool = |x| {
+        cpu_conv::flex::try_max_pool(x)
+            .or_else(train_pool::try_max_pool3)
+            .unwrap_or_else(max_pool3)
+    };
+    observe_op("pool", &label, &x, pool);
+    record(&label, || pool(x))
 }
 
 fn max_pool3(x: Tensor<4>) -> Tensor<4> {

@@ -10,7 +10,7 @@ use burn::tensor::{Device, Tensor};
 use crate::error::NetError;
 use crate::input::{self, PaddedFrame};
 use crate::layers::{
-    concat_channels, downsample2, max_pool, norm, rconv, reflect_conv, relu_layer, upsample2,
+    concat_channels, downsample2, max_pool, norm, norm_relu, rconv, reflect_conv, upsample2,
     ConvNormPair, NormKind, ResBlock,
 };
 use crate::unet::{UNet, UNetShape};
@@ -127,7 +127,7 @@ impl TemporalFusionNet {
         let features = self.pre.forward(x);
         let inner = self.unet.forward(max_pool(features.clone()));
         let y = concat_channels(vec![features, upsample2(inner, false)]);
-        let y = relu_layer(self.post_norm.forward(reflect_conv(&self.post_conv1, y)));
+        let y = norm_relu(&self.post_norm, reflect_conv(&self.post_conv1, y), true);
         reflect_conv(&self.post_conv2, y)
     }
 

@@ -23,6 +23,7 @@
 
 pub mod allocator;
 pub mod flex;
+pub mod group_norm;
 pub mod input_grad;
 mod kernel;
 pub mod resample;

@@ -57,6 +57,143 @@ pub fn max_pool3_stride2(input: &[f32], planes: usize, height: usize, width: usi
     output
 }
 
+/// [`max_pool3_stride2`] that also returns, for each output, the flat index within its plane of
+/// the input that won (the first of equal maxima in row-major order, as PyTorch picks), for the
+/// backward in training.
+pub fn max_pool3_stride2_indexed(
+    input: &[f32],
+    planes: usize,
+    height: usize,
+    width: usize,
+) -> (Vec<f32>, Vec<u32>) {
+    assert_eq!(
+        input.len(),
+        planes * height * width,
+        "max-pool input length"
+    );
+    assert!(height > 0 && width > 0, "max-pool of an empty plane");
+    assert!(
+        height * width <= u32::MAX as usize,
+        "max-pool plane too large for u32 indices"
+    );
+    let (out_height, out_width) = (pool_size(height), pool_size(width));
+    let out_plane = out_height * out_width;
+    let mut output = vec![0.0f32; planes * out_plane];
+    let mut indices = vec![0u32; planes * out_plane];
+    let per_task = (MIN_TASK_VALUES / out_plane).max(1);
+    output
+        .par_chunks_mut(per_task * out_plane)
+        .zip(indices.par_chunks_mut(per_task * out_plane))
+        .zip(input.par_chunks(per_task * height * width))
+        .for_each(|((out_planes, index_planes), in_planes)| {
+            let mut row_max = vec![0.0f32; out_width];
+            let mut row_column = vec![0u32; out_width];
+            for ((out, winners), plane) in out_planes
+                .chunks_exact_mut(out_plane)
+                .zip(index_planes.chunks_exact_mut(out_plane))
+                .zip(in_planes.chunks_exact(height * width))
+            {
+                pool_plane_indexed(
+                    plane,
+                    [height, width],
+                    (out, winners),
+                    (&mut row_max, &mut row_column),
+                );
+            }
+        });
+    (output, indices)
+}
+
+/// One plane of [`max_pool3_stride2_indexed`], row by row as [`max_pool3_stride2`]: each input
+/// row's maximum of three (the first of equals) and its column, then the rows combined top to
+/// bottom keeping the first of equals, which is the first in row-major order. `row_max` and
+/// `row_column` are scratch of the output width. A plain function over copied sizes: as a
+/// closure inside the parallel iterator the loops measured several times slower.
+fn pool_plane_indexed(
+    plane: &[f32],
+    [height, width]: [usize; 2],
+    (out, winners): (&mut [f32], &mut [u32]),
+    (row_max, row_column): (&mut [f32], &mut [u32]),
+) {
+    let out_width = row_max.len();
+    for (oy, (out_row, winner_row)) in out
+        .chunks_exact_mut(out_width)
+        .zip(winners.chunks_exact_mut(out_width))
+        .enumerate()
+    {
+        let rows = (2 * oy).saturating_sub(1)..(2 * oy + 2).min(height);
+        for (r, y) in rows.enumerate() {
+            let row = &plane[y * width..(y + 1) * width];
+            horizontal_max3_indexed(row, row_max, row_column);
+            let offset = (y * width) as u32;
+            for (((out, winner), &m), &column) in out_row
+                .iter_mut()
+                .zip(winner_row.iter_mut())
+                .zip(row_max.iter())
+                .zip(row_column.iter())
+            {
+                if r == 0 || m > *out {
+                    *out = m;
+                    *winner = offset + column;
+                }
+            }
+        }
+    }
+}
+
+/// [`horizontal_max3`] with the column of the first maximum.
+#[inline]
+fn horizontal_max3_indexed(row: &[f32], out: &mut [f32], columns: &mut [u32]) {
+    for (i, (o, column)) in out.iter_mut().zip(columns.iter_mut()).enumerate() {
+        let centre = 2 * i;
+        let (mut m, mut at) = if centre > 0 {
+            (row[centre - 1], centre - 1)
+        } else {
+            (row[centre], centre)
+        };
+        for (x, &value) in row.iter().enumerate().take(centre + 2).skip(centre) {
+            if value > m {
+                m = value;
+                at = x;
+            }
+        }
+        *o = m;
+        *column = at as u32;
+    }
+}
+
+/// The gradient of the max-pool with respect to its input: each output's gradient goes to the
+/// input [`max_pool3_stride2_indexed`] chose, added in output order within each plane.
+pub fn max_pool3_stride2_backward(
+    grad: &[f32],
+    indices: &[u32],
+    planes: usize,
+    height: usize,
+    width: usize,
+) -> Vec<f32> {
+    let out_plane = pool_size(height) * pool_size(width);
+    assert_eq!(grad.len(), planes * out_plane, "max-pool gradient length");
+    assert_eq!(indices.len(), grad.len(), "max-pool indices length");
+    let mut input = vec![0.0f32; planes * height * width];
+    let per_task = (MIN_TASK_VALUES / out_plane).max(1);
+    input
+        .par_chunks_mut(per_task * height * width)
+        .zip(grad.par_chunks(per_task * out_plane))
+        .zip(indices.par_chunks(per_task * out_plane))
+        .for_each(|((in_planes, grad_planes), index_planes)| {
+            for ((plane, grads), winners) in in_planes
+                .chunks_exact_mut(height * width)
+                .zip(grad_planes.chunks_exact(out_plane))
+                .zip(index_planes.chunks_exact(out_plane))
+            {
+                for (&g, &winner) in grads.iter().zip(winners) {
+                    plane[winner as usize] += g;
+                }
+            }
+        });
+    input
+}
+
 /// `out[i] = max(row[2i − 1], row[2i], row[2i + 1])` over the entries that exist.
 #[inline]
 fn horizontal_max3(row: &[f32], out: &mut [f32]) {
@@ -243,5 +380,22 @@ mod tests {
         let input = [1.0, 5.0, 2.0, 0.0, 3.0, 1.0, 9.0, 4.0, 7.0, 0.0, 0.0, 8.0];
         let out = max_pool3_stride2(&input, 1, 3, 4);
         assert_eq!(out, vec![5.0, 9.0, 7.0, 9.0]);
+        let (indexed, winners) = max_pool3_stride2_indexed(&input, 1, 3, 4);
+        assert_eq!(indexed, out);
+        assert_eq!(winners, vec![1, 6, 8, 6]);
+        // Output (0, 1) and (1, 1) both took the 9 at index 6: its gradient is their sum.
+        let grad = max_pool3_stride2_backward(&[1.0, 2.0, 3.0, 4.0], &winners, 1, 3, 4);
+        assert_eq!(
+            grad,
+            vec![0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 6.0, 0.0, 3.0, 0.0, 0.0, 0.0]
+        );
+    }
+
+    #[test]
+    fn equal_maxima_go_to_the_first_in_row_major_order() {
+        let input = [0.0f32; 9];
+        let (_, winners) = max_pool3_stride2_indexed(&input, 1, 3, 3);
+        // Windows: rows 0–1 × columns 0–1, 0–1 × 1–2, 1–2 × 0–1, 1–2 × 1–2.
+        assert_eq!(winners, vec![0, 1, 3, 4]);
     }
 }
