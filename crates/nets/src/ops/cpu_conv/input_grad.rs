@@ -11,6 +11,8 @@
 //! Being [`conv2d`](super::conv2d) on other operands, it inherits its exactness: the same bits on
 //! every instruction set and thread count.
 
+use rayon::prelude::*;
+
 use super::stage::Border;
 use super::{conv2d_with, ConvError, ConvShape, Isa, Padding};
 
@@ -100,7 +102,9 @@ fn turned_transpose(shape: &ConvShape, weight: &[f32]) -> Vec<f32> {
 
 /// The gradient of the unpadded input from that of the one-pixel reflection-padded input
 /// (`[batch, in, height + 2, width + 2]`): every padded pixel adds to its source, row by row
-/// of the padded image (a fixed order, so the result does not depend on threads).
+/// of the padded image (a fixed order within each plane, so the result does not depend on
+/// threads). Planes are split over threads: on one, the fold of Θ's 72-channel layer at batch
+/// 4, 128² was a tenth of its input gradient's time.
 fn fold_reflection(shape: &ConvShape, padded: &[f32]) -> Vec<f32> {
     let (height, width) = (shape.height, shape.width);
     let (padded_height, padded_width) = (height + 2, width + 2);
@@ -113,20 +117,42 @@ fn fold_reflection(shape: &ConvShape, padded: &[f32]) -> Vec<f32> {
     let rows: Vec<usize> = (0..padded_height).map(|y| source(y, height)).collect();
     let columns: Vec<usize> = (0..padded_width).map(|x| source(x, width)).collect();
     let planes = shape.batch * shape.channels_in;
-    let mut folded = vec![0.0f32; planes * height * width];
-    for (plane, target) in folded.chunks_exact_mut(height * width).enumerate() {
-        let plane_in =
-            &padded[plane * padded_height * padded_width..][..padded_height * padded_width];
-        for (row, &y) in plane_in.chunks_exact(padded_width).zip(&rows) {
-            let target_row = &mut target[y * width..(y + 1) * width];
-            // Interior columns map to themselves: a shifted add; then the two borders.
-            for (sum, value) in target_row.iter_mut().zip(&row[1..=width]) {
-                *sum += value;
-            }
-            target_row[columns[0]] += row[0];
-            target_row[columns[padded_width - 1]] += row[padded_width - 1];
-        }
-    }
-    debug_assert_eq!(planes * padded_height * padded_width, padded.len());
+    let plane = height * width;
+    let padded_plane = padded_height * padded_width;
+    debug_assert_eq!(planes * padded_plane, padded.len());
+    let mut folded = vec![0.0f32; planes * plane];
+    let planes_per_task = (1usize << 15).div_ceil(padded_plane);
     folded
+        .par_chunks_mut(planes_per_task * plane)
+        .zip(padded.par_chunks(planes_per_task * padded_plane))
+        .for_each(|(targets, sources)| {
+            for (target, plane_in) in targets
+                .chunks_exact_mut(plane)
+                .zip(sources.chunks_exact(padded_plane))
+            {
+                fold_plane(plane_in, (&rows, &columns), width, target);
+            }
+        });
+    folded
+}
+
+/// One plane of [`fold_reflection`]: `rows` and `columns` give each padded row's and column's
+/// source. A plain function: loops written inside the parallel iterator's closure can compile
+/// to far slower code (`train_activation` measured it).
+fn fold_plane(
+    plane_in: &[f32],
+    (rows, columns): (&[usize], &[usize]),
+    width: usize,
+    target: &mut [f32],
+) {
+    let padded_width = width + 2;
+    for (row, &y) in plane_in.chunks_exact(padded_width).zip(rows) {
+        let target_row = &mut target[y * width..(y + 1) * width];
+        // Interior columns map to themselves: a shifted add; then the two borders.
+        for (sum, value) in target_row.iter_mut().zip(&row[1..=width]) {
+            *sum += value;
+        }
+        target_row[columns[0]] += row[0];
+        target_row[columns[padded_width - 1]] += row[padded_width - 1];
+    }
 }
