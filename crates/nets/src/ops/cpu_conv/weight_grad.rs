@@ -81,12 +81,36 @@ pub fn parameter_gradients_with(
     };
     let plan = Plan::new(shape);
     let tasks = plan.tasks(shape);
-    let sums: Vec<(Vec<f32>, Vec<f32>)> = tasks
-        .par_iter()
-        .map_init(TaskScratch::default, |scratch, task| {
-            scratch.run(isa, shape, &plan, task, (input, grad_output))
+    let k = shape.kernel;
+    let mut sums: Vec<(Vec<f32>, Vec<f32>)> = tasks
+        .iter()
+        .map(|task| {
+            let columns = task.channels_in.len() * k * k;
+            (
+                vec![0.0f32; task.channels_out.len() * columns],
+                vec![0.0f32; task.channels_out.len()],
+            )
         })
         .collect();
+    // Unit after unit, in the order every dW element sums them: the unit's padded input is
+    // staged once for all channels (the tasks split the output channels too, and each used to
+    // stage its own copy: 12 copies of 3 MB for Θ's 576-channel layer at batch 4, 128²), then
+    // the tasks run in parallel on it, each staging only its rows of the output gradient.
+    let mut staged_input = Vec::new();
+    for unit in plan.units(shape) {
+        let channel_stride = stage_input(shape, unit, input, &mut staged_input);
+        let staged_input = &staged_input[..];
+        sums.par_iter_mut().zip(&tasks).for_each_init(
+            TaskScratch::default,
+            |scratch, ((weight, bias), task)| {
+                let channels = task.channels_in.clone();
+                let input =
+                    &staged_input[channels.start * channel_stride..channels.end * channel_stride];
+                scratch.stage_grad(isa, shape, task, unit, grad_output);
+                scratch.add_unit(isa, shape, task, unit, input, (weight, bias));
+            },
+        );
+    }
     let taps = shape.kernel * shape.kernel;
     let columns = shape.channels_in * taps;
     let mut weight = vec![0.0f32; shape.channels_out * columns];
@@ -201,70 +225,65 @@ impl Plan {
     }
 }
 
-/// One task's buffers, reused from unit to unit.
+/// The padded input of `unit` for every input channel, into `staged` (`[in][images × staged
+/// rows · padded width + slack]`, the slack zeros); returns the distance between channels.
+/// Channels are staged in parallel, each the same way whatever the thread.
+fn stage_input(shape: &ConvShape, unit: Unit, input: &[f32], staged: &mut Vec<f32>) -> usize {
+    let k = shape.kernel;
+    let (_, padded_width) = shape.padded();
+    let image_stride = (unit.rows + k - 1) * padded_width;
+    let channel_stride = unit.images * image_stride + LANES + k;
+    staged.clear();
+    staged.resize(shape.channels_in * channel_stride, 0.0);
+    staged
+        .par_chunks_mut(channel_stride)
+        .enumerate()
+        .for_each(|(c, staged)| {
+            stage_channel(
+                shape,
+                unit,
+                input,
+                c,
+                &mut staged[..unit.images * image_stride],
+            )
+        });
+    channel_stride
+}
+
+/// Channel `c` of every image of `unit` into `rows`, one image's staged rows after another.
+fn stage_channel(shape: &ConvShape, unit: Unit, input: &[f32], c: usize, rows: &mut [f32]) {
+    let border = Border::new(shape.padding, shape.height, shape.width);
+    let plane_in = shape.height * shape.width;
+    let image_stride = rows.len() / unit.images;
+    for (i, image_rows) in rows.chunks_exact_mut(image_stride).enumerate() {
+        let image = unit.first_image + i;
+        let plane = &input[(image * shape.channels_in + c) * plane_in..][..plane_in];
+        stage_rows(shape, border, plane, unit.first_row, image_rows);
+    }
+}
+
+/// One task's buffer, reused from unit to unit.
 #[derive(Default)]
 struct TaskScratch {
-    /// `[in of the task][images × staged rows · padded width + slack]`.
-    input: Vec<f32>,
     /// `[out of the task, rounded up to the tile][positions]`.
     grad: Vec<f32>,
 }
 
 impl TaskScratch {
-    /// The task's `dW` block (`[its out][its in · k²]`) and `db` (`[its out]`).
-    fn run(
-        &mut self,
-        isa: Isa,
-        shape: &ConvShape,
-        plan: &Plan,
-        task: &Task,
-        (input, grad_output): (&[f32], &[f32]),
-    ) -> (Vec<f32>, Vec<f32>) {
-        let k = shape.kernel;
-        let columns = task.channels_in.len() * k * k;
-        let mut weight = vec![0.0f32; task.channels_out.len() * columns];
-        let mut bias = vec![0.0f32; task.channels_out.len()];
-        for unit in plan.units(shape) {
-            self.stage(isa, shape, task, unit, (input, grad_output));
-            self.add_unit(isa, shape, task, unit, (&mut weight, &mut bias));
-        }
-        (weight, bias)
-    }
-
-    /// Stages the unit's padded input for the task's input channels and its output gradient
-    /// for the task's output channels.
-    fn stage(
+    /// Stages the unit's output gradient for the task's output channels, on the grid of the
+    /// staged input (zeros in the columns past each row and the rows between images).
+    fn stage_grad(
         &mut self,
         isa: Isa,
         shape: &ConvShape,
         task: &Task,
         unit: Unit,
-        (input, grad_output): (&[f32], &[f32]),
+        grad_output: &[f32],
     ) {
         let k = shape.kernel;
         let (_, padded_width) = shape.padded();
         let [out_height, out_width] = shape.output_size();
         let image_stride = (unit.rows + k - 1) * padded_width;
-        let channel_stride = unit.images * image_stride + LANES + k;
-        let border = Border::new(shape.padding, shape.height, shape.width);
-        let plane_in = shape.height * shape.width;
-        self.input.clear();
-        self.input
-            .resize(task.channels_in.len() * channel_stride, 0.0);
-        for (c, staged) in task
-            .channels_in
-            .clone()
-            .zip(self.input.chunks_exact_mut(channel_stride))
-        {
-            for (i, rows) in staged[..unit.images * image_stride]
-                .chunks_exact_mut(image_stride)
-                .enumerate()
-            {
-                let image = unit.first_image + i;
-                let plane = &input[(image * shape.channels_in + c) * plane_in..][..plane_in];
-                stage_rows(shape, border, plane, unit.first_row, rows);
-            }
-        }
         let positions = unit_positions(shape, unit);
         let tile = TileShape::for_isa(isa);
         let channels = task.channels_out.len().next_multiple_of(tile.channels);
@@ -295,6 +314,7 @@ impl TaskScratch {
         shape: &ConvShape,
         task: &Task,
         unit: Unit,
+        input: &[f32],
         (weight, bias): (&mut [f32], &mut [f32]),
     ) {
         let k = shape.kernel;
@@ -313,13 +333,13 @@ impl TaskScratch {
             let (channel, ky, kx) = (column / (k * k), (column / k) % k, column % k);
             channel * channel_stride + ky * padded_width + kx
         };
-        debug_assert!(tap(columns - 1) + positions <= self.input.len());
+        debug_assert!(tap(columns - 1) + positions <= input.len());
         for first_column in (0..columns).step_by(tile.taps) {
             let taps: [usize; MAX_TAPS] =
                 std::array::from_fn(|t| tap((first_column + t).min(columns - 1)));
             for first_out in (0..outs).step_by(tile.channels) {
                 let grads = &self.grad[first_out * positions..];
-                let sums = tile.run(isa, grads, positions, &self.input, &taps);
+                let sums = tile.run(isa, grads, positions, input, &taps);
                 for b in 0..tile.channels.min(outs - first_out) {
                     let row = &mut weight[(first_out + b) * columns..];
                     for t in 0..tile.taps.min(columns - first_column) {
