@@ -57,12 +57,39 @@ impl Default for TemporalLossWeights {
 #[serde(deny_unknown_fields)]
 pub struct SpatialLossWeights {
     pub lambda_s: f64,
+    /// Where `|d − g|` is taken (Φ sees inverse depth either way).
+    #[serde(default)]
+    pub space: SpatialLossSpace,
 }
 
 impl Default for SpatialLossWeights {
     fn default() -> Self {
-        Self { lambda_s: 0.03 }
+        Self {
+            lambda_s: 0.03,
+            space: SpatialLossSpace::default(),
+        }
     }
+}
+
+/// The space of Φ's error `|d − g|` (Φ sees inverse depth either way).
+///
+/// In inverse depth the training scenes' errors (about 0.005 m⁻¹) sit far below
+/// `λ_s = 0.03`: the loss is least at `s = 0` everywhere and the ReLU on `s` holds Φ there (the
+/// shipped Φ's validation loss is exactly the L1 of its input: a confidence of 1 on every
+/// pixel). In metres Φ learns (the shipped recipe's validation loss 0.0310 → 0.0265 over 570
+/// steps), but the fusion's prior then accumulates its confidence more slowly and follows the
+/// input more: on the held-out sequences of checkpoints/README.md the flicker removed fell
+/// from 61.6 % to 37.8 % (RAE 0.0370 → 0.0368). So inverse depth stays the default until the
+/// fusion's confidence settings are tuned for a Φ that learns.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SpatialLossSpace {
+    /// The depths as the network sees them (inverse depth when the recipe trains there).
+    #[default]
+    Inverse,
+    /// Metres: the samples' inverse depths converted back for the loss, pixels without a
+    /// depth or a ground truth left out.
+    Depth,
 }
 
 /// One training recipe.

@@ -13,7 +13,7 @@ use tcod_nets::complexity::complexity;
 use tcod_nets::{Device, NetKind, NormKind, SpatialFusionNet, TemporalFusionNet, Tensor};
 
 use crate::loader::{PhiBatch, ThetaBatch};
-use crate::recipe::{Network, SpatialLossWeights, TemporalLossWeights};
+use crate::recipe::{Network, SpatialLossSpace, SpatialLossWeights, TemporalLossWeights};
 use crate::run::steps::{PhiLearner, StepOutput, ThetaLearner};
 use crate::Recipe;
 
@@ -208,6 +208,9 @@ pub fn bench_train_with_progress(
             let model = PhiLearner {
                 net: SpatialFusionNet::new(SpatialFusionNet::default_trained_norm(), &train_device),
                 lambda_s: SpatialLossWeights::default().lambda_s,
+                // As a default recipe trains it: inverse depth in, the loss in metres.
+                loss_from_inverse: recipe.inverse_depth
+                    && SpatialLossWeights::default().space == SpatialLossSpace::Depth,
                 log: None,
             };
             let batch = shape.phi_batch(&train_device);

@@ -79,6 +79,8 @@ pub(super) fn train_phi(
     let model = PhiLearner {
         net,
         lambda_s: context.recipe.spatial_loss.lambda_s,
+        loss_from_inverse: context.recipe.inverse_depth
+            && context.recipe.spatial_loss.space == crate::recipe::SpatialLossSpace::Depth,
         log: Some(log.clone()),
     };
     let phi_source = |generator: Arc<SampleGenerator>| PhiSource {

@@ -162,6 +162,10 @@ pub struct PhiLearner {
     pub net: SpatialFusionNet,
     #[module(skip)]
     pub lambda_s: f64,
+    /// The batches' depths are inverse depth and the loss is taken in metres
+    /// ([`crate::recipe::SpatialLossSpace::Depth`]).
+    #[module(skip)]
+    pub loss_from_inverse: bool,
     #[module(skip)]
     pub log: Option<Arc<RunLog>>,
 }
@@ -170,11 +174,27 @@ impl PhiLearner {
     fn loss(&self, batch: PhiBatch) -> (Tensor<1>, Tensor<1>) {
         let s = phi_log_uncertainty(&self.net, batch.depth.clone(), batch.rgb);
         let l1 = masked_l1(batch.depth.clone(), batch.gt.clone(), batch.mask.clone());
-        (
-            aleatoric(s, batch.depth, batch.gt, batch.mask, self.lambda_s),
-            l1,
-        )
+        let (depth, gt, mask) = if self.loss_from_inverse {
+            metres_from_inverse(batch.depth, batch.gt, batch.mask)
+        } else {
+            (batch.depth, batch.gt, batch.mask)
+        };
+        (aleatoric(s, depth, gt, mask, self.lambda_s), l1)
     }
+}
+
+/// Inverse depths (0 where there is none) back in metres, and the mask narrowed to the pixels
+/// with both a depth and a ground truth (no constant stands in for a missing depth's error).
+fn metres_from_inverse(
+    depth: Tensor<4>,
+    gt: Tensor<4>,
+    mask: Tensor<4>,
+) -> (Tensor<4>, Tensor<4>, Tensor<4>) {
+    let mask =
+        mask * depth.clone().greater_elem(0.0).float() * gt.clone().greater_elem(0.0).float();
+    // Clamped before the reciprocal so the left-out pixels hold finite values, not inf·0.
+    let metres = |inverse: Tensor<4>| inverse.clamp_min(1e-6).recip() * mask.clone();
+    (metres(depth), metres(gt), mask)
 }
 
 impl TrainStep for PhiLearner {
@@ -206,5 +226,51 @@ impl InferenceStep for PhiLearner {
             );
         }
         StepOutput { loss }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use burn::tensor::TensorData;
+    use tcod_nets::Device;
+
+    fn map(values: [f32; 4]) -> Tensor<4> {
+        Tensor::from_data(
+            TensorData::new(values.to_vec(), [1, 1, 2, 2]),
+            &Device::flex(),
+        )
+    }
+
+    fn values(tensor: Tensor<4>) -> Vec<f32> {
+        tensor.into_data().try_to_vec::<f32>().unwrap()
+    }
+
+    #[test]
+    fn phi_loss_in_metres_converts_back_and_leaves_out_missing_depths() {
+        // Inverse depths: a valid pixel, one without a depth, one without ground truth, and
+        // one where both are 0.25 m⁻¹ (4 m).
+        let depth = map([0.5, 0.0, 0.25, 0.25]);
+        let gt = map([0.4, 0.5, 0.0, 0.25]);
+        let mask = map([1.0, 1.0, 0.0, 1.0]);
+        let (metres, gt_metres, narrowed) = metres_from_inverse(depth, gt, mask);
+        assert_eq!(values(narrowed.clone()), vec![1.0, 0.0, 0.0, 1.0]);
+        let metres = values(metres);
+        let gt_metres = values(gt_metres);
+        assert!((metres[0] - 2.0).abs() < 1e-6 && (gt_metres[0] - 2.5).abs() < 1e-6);
+        assert!((metres[3] - 4.0).abs() < 1e-6 && (gt_metres[3] - 4.0).abs() < 1e-6);
+        assert!(metres.iter().chain(&gt_metres).all(|v| v.is_finite()));
+        // At s = 0 the aleatoric loss is the mean metric error over the two valid pixels:
+        // (|2 − 2.5| + 0) / 2, where the inverse depths would give (0.1 + 0) / 2.
+        let s = Tensor::<4>::zeros([1, 1, 2, 2], &Device::flex());
+        let loss: f32 = aleatoric(
+            s,
+            map(metres.try_into().unwrap()),
+            map(gt_metres.try_into().unwrap()),
+            narrowed,
+            0.03,
+        )
+        .into_scalar();
+        assert!((loss - 0.25).abs() < 1e-6, "{loss}");
     }
 }
