@@ -55,12 +55,25 @@ fn luma(r: u32, g: u32, b: u32) -> u8 {
 /// The comparisons are gathered eight at a time in byte planes (32 pixels per AVX2
 /// instruction instead of 4 for 64-bit codes), and the planes are joined into codes at the end.
 pub fn census_transform(isa: Isa, image: &GrayImage, window: Census) -> Vec<u64> {
+    let mut out = Vec::new();
+    census_transform_into(isa, image, window, &mut out);
+    out
+}
+
+/// [`census_transform`] into `out` (resized; a matcher keeps it from pair to pair, so the codes
+/// do not fault in fresh pages per frame).
+pub(crate) fn census_transform_into(
+    isa: Isa,
+    image: &GrayImage,
+    window: Census,
+    out: &mut Vec<u64>,
+) {
     let (width, height) = image.size();
     let radius = window.radius();
     let comparisons = window.max_cost() as usize;
     let plane_count = comparisons.div_ceil(8);
     let pixels = image.data();
-    let mut out = vec![0u64; width * height];
+    out.resize(width * height, 0);
     out.par_chunks_mut(width.max(1)).enumerate().for_each_init(
         || {
             (
@@ -91,7 +104,6 @@ pub fn census_transform(isa: Isa, image: &GrayImage, window: Census) -> Vec<u64>
             join_planes(isa, planes, width, codes);
         },
     );
-    out
 }
 
 /// Shifts one comparison per pixel into a byte plane: `plane = plane << 1 | (neighbour < centre)`.

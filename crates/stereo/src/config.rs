@@ -108,21 +108,25 @@ impl Config {
         }
     }
 
-    /// The bytes [`crate::Matcher::match_pair`] allocates for a `width`×`height` pair: the cost
-    /// volume (u8) and the aggregated sums (u16), one byte and two per pixel and disparity, kept
-    /// whole for eight paths and three blocks of rows for four; plus each pixel's census codes
-    /// of both images, greyscale copies and the disparity map with its filtered copy.
+    /// The bytes [`crate::Matcher::match_pair`] allocates for a `width`×`height` pair: for eight
+    /// paths the whole-image volumes, the costs (u8) and one lane's stored path sums (u16), three
+    /// bytes per pixel and disparity, and each lane's sums of the rows in flight; for four, the
+    /// costs and sums of the rows in flight; plus each pixel's census codes of both images,
+    /// greyscale copies, the disparity map, its filtered copy and the speckle labels.
     pub fn memory_bytes(&self, width: usize, height: usize) -> u64 {
         use crate::pipeline::{BLOCK_ROWS, RING};
         let (width, height) = (width as u64, height as u64);
-        let volume_rows = match self.paths {
-            Paths::Four => height.min((RING * BLOCK_ROWS) as u64),
-            Paths::Eight => height,
+        let in_flight = (RING * BLOCK_ROWS) as u64;
+        // Bytes per pixel row and disparity, summed over the rows that hold them.
+        let row_bytes = match self.paths {
+            Paths::Four => height.min(in_flight).saturating_mul(3),
+            Paths::Eight => height
+                .saturating_mul(3)
+                .saturating_add(height.min(2 * in_flight).saturating_mul(2)),
         };
         let volume = width
-            .saturating_mul(volume_rows)
-            .saturating_mul(self.max_disparity as u64)
-            .saturating_mul(3);
+            .saturating_mul(row_bytes)
+            .saturating_mul(self.max_disparity as u64);
         let per_pixel = 2 * 8 + 2 + 3 * 4;
         volume.saturating_add(width.saturating_mul(height).saturating_mul(per_pixel))
     }
@@ -191,13 +195,14 @@ mod tests {
     use super::*;
 
     #[test]
-    fn memory_grows_with_the_disparity_range_and_eight_paths_keep_the_whole_volume() {
+    fn memory_grows_with_the_disparity_range_and_eight_paths_keep_whole_volumes() {
         let eight = Config::with_max_disparity(64);
         let four = Config {
             paths: Paths::Four,
             ..eight.clone()
         };
-        // 640x480x64 disparities, three bytes each, dominates the per-pixel maps.
+        // 640x480x64 disparities, three bytes each (costs and stored sums), dominates the
+        // per-pixel maps and the rows in flight.
         let volume = 640 * 480 * 64 * 3;
         assert!(eight.memory_bytes(640, 480) > volume);
         assert!(eight.memory_bytes(640, 480) < volume + 640 * 480 * 64);

@@ -6,8 +6,8 @@
 //!    pair by default);
 //! 1. [`census`]: each image becomes census bit strings (5×5 or 7×7 window);
 //! 2. [`cost`]: the cost volume, Hamming distances in bytes for `0 ≤ d < max_disparity`;
-//! 3. `aggregate`: path costs along 4 or 8 directions with P1 and an intensity-adaptive P2,
-//!    summed in u16;
+//! 3. `aggregate`: path costs along 4 or 8 directions with P1 and an intensity-adaptive P2
+//!    (in bytes where they fit), summed in u16;
 //! 4. `select`: winner-take-all, uniqueness, sub-pixel parabola, left–right check;
 //! 5. [`refine`]: speckle removal and a median over valid neighbours;
 //! 6. [`depth`]: disparity → z-depth `f·B/d`.
@@ -84,6 +84,9 @@ pub struct Matcher {
     config: Config,
     isa: Isa,
     buffers: pipeline::Buffers,
+    /// Census codes of the pair (left, right) and the speckle filter's buffers.
+    census: (Vec<u64>, Vec<u64>),
+    speckles: refine::SpeckleScratch,
     last_sigma: Option<f32>,
 }
 
@@ -99,6 +102,8 @@ impl Matcher {
             config,
             isa,
             buffers: pipeline::Buffers::default(),
+            census: (Vec::new(), Vec::new()),
+            speckles: refine::SpeckleScratch::default(),
             last_sigma: None,
         }
     }
@@ -120,6 +125,17 @@ impl Matcher {
         left: &Image<u8>,
         right: &Image<u8>,
     ) -> Result<Image<f32>, StereoError> {
+        self.match_pair_on(left, right, true)
+    }
+
+    /// [`Matcher::match_pair`], the vertical paths in bytes where the costs fit and
+    /// `byte_paths` allows (else in u16).
+    fn match_pair_on(
+        &mut self,
+        left: &Image<u8>,
+        right: &Image<u8>,
+        byte_paths: bool,
+    ) -> Result<Image<f32>, StereoError> {
         let (config, isa) = (&self.config, self.isa);
         config.validate()?;
         if left.size() != right.size() {
@@ -133,12 +149,13 @@ impl Matcher {
         let mut left = prepare(left, "left")?;
         let mut right = prepare(right, "right")?;
         let (width, height) = left.size();
-        let mut left_census = census::census_transform(isa, &left, config.census);
-        let mut right_census = census::census_transform(isa, &right, config.census);
+        let (left_census, right_census) = &mut self.census;
+        census::census_transform_into(isa, &left, config.census, left_census);
+        census::census_transform_into(isa, &right, config.census, right_census);
         self.last_sigma = prefilter::sigma_for(config.prefilter, || {
             prefilter::median_match_distance(
-                &left_census,
-                &right_census,
+                left_census,
+                right_census,
                 width,
                 config.max_disparity,
                 config.census.max_cost(),
@@ -147,23 +164,26 @@ impl Matcher {
         if let Some(sigma) = self.last_sigma {
             left = prefilter::gaussian_blur(&left, sigma);
             right = prefilter::gaussian_blur(&right, sigma);
-            left_census = census::census_transform(isa, &left, config.census);
-            right_census = census::census_transform(isa, &right, config.census);
+            census::census_transform_into(isa, &left, config.census, left_census);
+            census::census_transform_into(isa, &right, config.census, right_census);
         }
         let p2_by_step = config.p2_table();
         let inputs = pipeline::Inputs {
             isa,
-            left_census: &left_census,
-            right_census: &right_census,
+            left_census,
+            right_census,
             intensity: left.data(),
             width,
             height,
             disparities: config.max_disparity,
+            code_bytes: (config.census.max_cost() as usize).div_ceil(8),
             max_cost: config.census.max_cost() as u8,
             penalties: aggregate::Penalties {
                 p1: config.p1,
                 p2_by_step: &p2_by_step,
             },
+            byte_paths: byte_paths
+                && <u8 as aggregate::PathCost>::fits(config.census.max_cost(), config.p2),
             selection: select::Selection {
                 disparities: config.max_disparity,
                 uniqueness: config.uniqueness,
@@ -171,14 +191,77 @@ impl Matcher {
                 lr_max_diff: config.lr_max_diff,
             },
         };
-        let mut disparity = pipeline::run(&inputs, config.paths, &mut self.buffers);
-        refine::remove_speckles(
-            &mut disparity,
+        let disparity = pipeline::run(&inputs, config.paths, &mut self.buffers);
+        refine::remove_speckles_with(
+            &mut self.speckles,
+            disparity,
             width,
             config.speckle_size,
             config.speckle_max_diff,
         );
-        let disparity = refine::median_filter(&disparity, width, config.median_radius);
+        let disparity = refine::median_filter(disparity, width, config.median_radius);
         Ok(Image::from_vec(width, height, 1, disparity).expect("one value per pixel"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synthetic::{textured_pair, Foreground, PairSpec};
+
+    #[test]
+    fn path_costs_in_bytes_give_the_bits_of_u16() {
+        let pair = textured_pair(&PairSpec {
+            width: 83,
+            height: 61,
+            background: (3.0, 14.0),
+            foreground: Some(Foreground {
+                x0: 30,
+                y0: 15,
+                x1: 60,
+                y1: 45,
+                disparity: 22.0,
+            }),
+            seed: 11,
+        });
+        // The defaults, and penalties at the edge of a byte's range, where P1 and P2 saturate.
+        for (census, p1, p2) in [
+            (Census::Five, 6, 96),
+            (Census::Seven, 6, 96),
+            (Census::Seven, 40, 207),
+        ] {
+            for paths in [Paths::Four, Paths::Eight] {
+                let config = Config {
+                    census,
+                    paths,
+                    p1,
+                    p2,
+                    ..Config::with_max_disparity(32)
+                };
+                assert!(<u8 as aggregate::PathCost>::fits(
+                    config.census.max_cost(),
+                    config.p2
+                ));
+                for isa in Isa::ALL.into_iter().filter(|isa| isa.is_available()) {
+                    let mut matcher = Matcher::with_isa(config.clone(), isa);
+                    let bytes = matcher
+                        .match_pair_on(&pair.left, &pair.right, true)
+                        .unwrap();
+                    let wide = matcher
+                        .match_pair_on(&pair.left, &pair.right, false)
+                        .unwrap();
+                    assert!(bytes.data().iter().any(|&d| d > 0.0));
+                    let same = bytes
+                        .data()
+                        .iter()
+                        .zip(wide.data())
+                        .all(|(a, b)| a.to_bits() == b.to_bits());
+                    assert!(same, "{census:?} {paths:?} {}", isa.name());
+                }
+            }
+        }
+        // A P2 past a byte's range runs in u16.
+        assert!(!<u8 as aggregate::PathCost>::fits(48, 208));
+        assert!(<u8 as aggregate::PathCost>::fits(48, 207));
     }
 }

@@ -6,54 +6,121 @@
 use rayon::prelude::*;
 
 /// Invalidates 4-connected regions (neighbours within `max_diff` px) of fewer than `min_size`
-/// valid pixels. One flood fill over the image with one reused stack.
+/// valid pixels.
+///
+/// One scan in image order labels runs of connected pixels along each row and joins a run with
+/// the runs above it that it touches (union–find over runs, whose count is far below the
+/// pixels'); a second scan invalidates the pixels of small regions. The regions are those of a
+/// flood fill, found without its random access to the whole image.
 pub fn remove_speckles(disparity: &mut [f32], width: usize, min_size: usize, max_diff: f32) {
-    if min_size == 0 || width == 0 {
+    remove_speckles_with(
+        &mut SpeckleScratch::default(),
+        disparity,
+        width,
+        min_size,
+        max_diff,
+    );
+}
+
+/// The buffers of [`remove_speckles`], which a matcher keeps from pair to pair.
+#[derive(Default)]
+pub(crate) struct SpeckleScratch {
+    run_of: Vec<u32>,
+    parent: Vec<u32>,
+    size: Vec<u32>,
+    small: Vec<bool>,
+}
+
+/// [`remove_speckles`] with the buffers of `scratch`.
+pub(crate) fn remove_speckles_with(
+    scratch: &mut SpeckleScratch,
+    disparity: &mut [f32],
+    width: usize,
+    min_size: usize,
+    max_diff: f32,
+) {
+    if min_size <= 1 || width == 0 {
         return;
     }
     let height = disparity.len() / width;
-    // 0: not visited; otherwise the region's label.
-    let mut label = vec![0u32; disparity.len()];
-    let mut stack: Vec<usize> = Vec::new();
-    let mut region: Vec<usize> = Vec::new();
-    let mut next_label = 1u32;
-    for start in 0..disparity.len() {
-        if label[start] != 0 || disparity[start] <= 0.0 {
-            continue;
-        }
-        label[start] = next_label;
-        stack.push(start);
-        region.clear();
-        while let Some(index) = stack.pop() {
-            region.push(index);
-            let (x, y) = (index % width, index / width);
-            let value = disparity[index];
-            let mut visit = |neighbour: usize| {
-                let other = disparity[neighbour];
-                if label[neighbour] == 0 && other > 0.0 && (other - value).abs() <= max_diff {
-                    label[neighbour] = next_label;
-                    stack.push(neighbour);
-                }
+    let joined = |a: f32, b: f32| b > 0.0 && (a - b).abs() <= max_diff;
+    // Each valid pixel's run (NONE: invalid); a run's parent and, at roots, the region's size.
+    const NONE: u32 = u32::MAX;
+    let SpeckleScratch {
+        run_of,
+        parent,
+        size,
+        small,
+    } = scratch;
+    run_of.clear();
+    run_of.resize(disparity.len(), NONE);
+    parent.clear();
+    size.clear();
+    for y in 0..height {
+        let row = y * width..(y + 1) * width;
+        // The last pair of runs joined, which the next pixels of the same runs repeat.
+        let mut last_joined = (NONE, NONE);
+        for i in row {
+            let value = disparity[i];
+            if value.is_nan() || value <= 0.0 {
+                continue;
+            }
+            let run = if i % width > 0 && run_of[i - 1] != NONE && joined(value, disparity[i - 1]) {
+                run_of[i - 1]
+            } else {
+                parent.push(parent.len() as u32);
+                size.push(0);
+                (parent.len() - 1) as u32
             };
-            if x > 0 {
-                visit(index - 1);
-            }
-            if x + 1 < width {
-                visit(index + 1);
-            }
+            run_of[i] = run;
+            size[run as usize] += 1;
             if y > 0 {
-                visit(index - width);
-            }
-            if y + 1 < height {
-                visit(index + width);
+                let above = run_of[i - width];
+                if above != NONE
+                    && (run, above) != last_joined
+                    && joined(value, disparity[i - width])
+                {
+                    last_joined = (run, above);
+                    union(parent, run, above);
+                }
             }
         }
-        if region.len() < min_size {
-            for &index in &region {
-                disparity[index] = 0.0;
-            }
+    }
+    // A run's size entry is only its own pixels until its root has collected them.
+    for run in 0..parent.len() as u32 {
+        let root = find(parent, run);
+        if root != run {
+            size[root as usize] += std::mem::take(&mut size[run as usize]);
         }
-        next_label += 1;
+    }
+    small.clear();
+    for run in 0..parent.len() as u32 {
+        small.push((size[find(parent, run) as usize] as usize) < min_size);
+    }
+    for (value, &run) in disparity.iter_mut().zip(run_of.iter()) {
+        if run != NONE && small[run as usize] {
+            *value = 0.0;
+        }
+    }
+}
+
+/// The root of `run`'s tree, halving the path on the way.
+fn find(parent: &mut [u32], mut run: u32) -> u32 {
+    while parent[run as usize] != run {
+        let grand = parent[parent[run as usize] as usize];
+        parent[run as usize] = grand;
+        run = grand;
+    }
+    run
+}
+
+/// Joins the trees of `a` and `b` (the smaller run index becomes the root, so the result does
+/// not depend on the order of joins). Sizes are gathered at the roots afterwards.
+fn union(parent: &mut [u32], a: u32, b: u32) {
+    let (a, b) = (find(parent, a), find(parent, b));
+    if a != b {
+        let (root, child) = (a.min(b), a.max(b));
+        parent[child as usize] = root;
     }
 }
 
@@ -156,6 +223,79 @@ mod tests {
                 let mut sorted = values;
                 sorted.sort();
                 assert_eq!(median_of_nine(values), sorted[4], "{values:?}");
+            }
+        }
+    }
+
+    /// The regions of a flood fill, the definition the union–find must reproduce.
+    fn flood_fill_speckles(disparity: &mut [f32], width: usize, min_size: usize, max_diff: f32) {
+        let height = disparity.len() / width;
+        let mut seen = vec![false; disparity.len()];
+        for start in 0..disparity.len() {
+            if seen[start] || disparity[start] <= 0.0 {
+                continue;
+            }
+            seen[start] = true;
+            let (mut stack, mut region) = (vec![start], Vec::new());
+            while let Some(i) = stack.pop() {
+                region.push(i);
+                let (x, y) = (i % width, i / width);
+                let mut neighbours = Vec::new();
+                if x > 0 {
+                    neighbours.push(i - 1);
+                }
+                if x + 1 < width {
+                    neighbours.push(i + 1);
+                }
+                if y > 0 {
+                    neighbours.push(i - width);
+                }
+                if y + 1 < height {
+                    neighbours.push(i + width);
+                }
+                for n in neighbours {
+                    let other = disparity[n];
+                    if !seen[n] && other > 0.0 && (other - disparity[i]).abs() <= max_diff {
+                        seen[n] = true;
+                        stack.push(n);
+                    }
+                }
+            }
+            if region.len() < min_size {
+                for i in region {
+                    disparity[i] = 0.0;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_regions_are_those_of_a_flood_fill() {
+        let mut state = 777u32;
+        let mut next = move || {
+            state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            (state >> 8) % 1000
+        };
+        for (width, height) in [(1, 1), (1, 40), (40, 1), (37, 23), (64, 64)] {
+            for (min_size, max_diff) in [(2, 0.5), (10, 1.0), (40, 2.0), (200, 1.0)] {
+                // Patches of few levels (so regions join and split in U shapes and spirals),
+                // holes, and noise.
+                let map: Vec<f32> = (0..width * height)
+                    .map(|i| {
+                        let r = next();
+                        if r < 150 {
+                            0.0
+                        } else if r < 250 {
+                            (r % 7) as f32 * 3.0 + 1.0
+                        } else {
+                            1.0 + ((i % width) / 5 + (i / width) / 4) as f32 % 3.0 * 0.8
+                        }
+                    })
+                    .collect();
+                let (mut fast, mut expected) = (map.clone(), map);
+                remove_speckles(&mut fast, width, min_size, max_diff);
+                flood_fill_speckles(&mut expected, width, min_size, max_diff);
+                assert_eq!(fast, expected, "{width}x{height}, {min_size}, {max_diff}");
             }
         }
     }

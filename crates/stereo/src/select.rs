@@ -19,6 +19,28 @@ pub(crate) struct Selection {
 /// Marks a pixel without a winner in `left_winner`.
 const NO_WINNER: u16 = u16::MAX;
 
+/// `⌊2³² / divisor⌋ + 1`, for [`ceil_div`].
+fn reciprocal(divisor: u32) -> u64 {
+    (1u64 << 32) / divisor as u64 + 1
+}
+
+/// `⌈n / divisor⌉` without a division per pixel (its latency was a tenth of the selection's
+/// time): an estimate by the reciprocal, then corrected to the exact value by comparing
+/// products, so it is exact whatever the estimate's rounding.
+#[inline(always)]
+fn ceil_div(n: u32, divisor: u32, reciprocal: u64) -> u32 {
+    let (n, divisor) = (n as u64, divisor as u64);
+    let mut quotient = (n * reciprocal) >> 32;
+    // The smallest q with q·divisor ≥ n.
+    while quotient * divisor < n {
+        quotient += 1;
+    }
+    while quotient > 0 && (quotient - 1) * divisor >= n {
+        quotient -= 1;
+    }
+    quotient as u32
+}
+
 /// Selects one row: `out` gets the disparities; the two buffers are scratch of `width`.
 #[inline(always)]
 fn select_row_body(
@@ -30,6 +52,7 @@ fn select_row_body(
 ) {
     let disparities = selection.disparities;
     let keep = 100 - selection.uniqueness as u32;
+    let reciprocal = reciprocal(keep);
     let width = out.len();
     // Right pixel r's best so far lives at index width − 1 − r, so that for left pixel x the
     // right pixels x, x − 1, …, x − d are consecutive slots and the loop runs forwards.
@@ -52,7 +75,8 @@ fn select_row_body(
         let best_cost = (best >> 16) as u16;
         let winner = (best & 0xFFFF) as usize;
         // Rivals: costs c with c·(100 − u) < best·100, i.e. c < ⌈best·100 / (100 − u)⌉.
-        let threshold = (best_cost as u32 * 100).div_ceil(keep).min(u16::MAX as u32) as u16;
+        let threshold =
+            ceil_div(best_cost as u32 * 100, keep, reciprocal).min(u16::MAX as u32) as u16;
         // A u16 count keeps 16 lanes per vector (at most 1024 disparities).
         let rivals: u16 = costs.iter().map(|&c| u16::from(c < threshold)).sum();
         let near = costs[winner.saturating_sub(1)..(winner + 2).min(reachable)]
@@ -101,3 +125,24 @@ dispatch!(pub(crate) fn select_row(
     right_best: &mut [u32],
     left_winner: &mut [u16],
 ) => select_row_body);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_ceiling_division_is_exact() {
+        for divisor in 1..=100u32 {
+            let reciprocal = reciprocal(divisor);
+            for n in
+                (0..70_000u32).chain([65_535 * 100, 65_535 * 100 - 1, u16::MAX as u32 * 100 + 99])
+            {
+                assert_eq!(
+                    ceil_div(n, divisor, reciprocal),
+                    n.div_ceil(divisor),
+                    "{n} / {divisor}"
+                );
+            }
+        }
+    }
+}
