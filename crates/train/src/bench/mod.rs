@@ -208,7 +208,8 @@ pub fn bench_train_with_progress(
             let model = PhiLearner {
                 net: SpatialFusionNet::new(SpatialFusionNet::default_trained_norm(), &train_device),
                 lambda_s: SpatialLossWeights::default().lambda_s,
-                // As a default recipe trains it: inverse depth in, the loss in metres.
+                // As a default recipe trains it (inverse depth in; the loss where
+                // `[spatial_loss] space` says, inverse depth by default).
                 loss_from_inverse: recipe.inverse_depth
                     && SpatialLossWeights::default().space == SpatialLossSpace::Depth,
                 log: None,
