@@ -493,88 +493,272 @@ fn vertical_span_body<T: PathCost>(
     disparities: usize,
     penalties: Penalties<'_>,
     next: &mut [PathRowMut<'_, T>],
-    mut sums: Sums<'_>,
+    sums: Sums<'_>,
     fresh: &[T],
 ) {
-    let width = intensity.len();
-    let stride = disparities + 2;
-    let paths = dxs.len();
-    debug_assert!(paths == 2 || paths == 3);
-    debug_assert!(next.len() == paths);
-    let p1 = T::from_u16(penalties.p1);
-    let fresh_jump = T::from_u16(penalties.p2_by_step[0]);
-    let mut dummy_next: [T; 0] = [];
-    for x in span.clone() {
-        let mut previous = [fresh; 3];
+    debug_assert!(dxs.len() == 2 || dxs.len() == 3);
+    debug_assert!(next.len() == dxs.len());
+    let row = SpanRow {
+        costs,
+        intensity,
+        before,
+        dxs,
+        first: span.start,
+        disparities,
+        penalties,
+        fresh,
+    };
+    // The sums' mode and the path count are chosen once per span, not per pixel, so each
+    // pixel loop is specialised and keeps its state in registers.
+    match (sums, dxs.len() == 3) {
+        (Sums::Skip, true) => row.steps::<SKIP, true>(span, next, &mut [], &[]),
+        (Sums::Skip, false) => row.steps::<SKIP, false>(span, next, &mut [], &[]),
+        (Sums::Assign(sum), true) => row.steps::<ASSIGN_MODE, true>(span, next, sum, &[]),
+        (Sums::Assign(sum), false) => row.steps::<ASSIGN_MODE, false>(span, next, sum, &[]),
+        (Sums::Add(sum), true) => row.steps::<ADD, true>(span, next, sum, &[]),
+        (Sums::Add(sum), false) => row.steps::<ADD, false>(span, next, sum, &[]),
+        (Sums::AddBase(sum, base), true) => row.steps::<ADD_BASE, true>(span, next, sum, base),
+        (Sums::AddBase(sum, base), false) => row.steps::<ADD_BASE, false>(span, next, sum, base),
+    }
+}
+
+/// What every pixel of one [`vertical_span_body`] call reads; `sum`, `base` and `costs` start
+/// at column `first`.
+struct SpanRow<'a, 'r, T> {
+    costs: &'a [u8],
+    intensity: &'a [u8],
+    before: Option<(&'a [u8], &'a [PathRow<'r, T>])>,
+    dxs: &'a [isize],
+    first: usize,
+    disparities: usize,
+    penalties: Penalties<'a>,
+    fresh: &'a [T],
+}
+
+impl<T: PathCost> SpanRow<'_, '_, T> {
+    /// The columns of `span`: those whose predecessors all lie in the image in one tight loop,
+    /// the one or two at the image's sides (and a pass's first row) pixel by pixel. Columns of
+    /// one row are independent, so the order does not matter.
+    #[inline(always)]
+    fn steps<const MODE: u8, const THIRD: bool>(
+        &self,
+        span: std::ops::Range<usize>,
+        next: &mut [PathRowMut<'_, T>],
+        sum: &mut [u16],
+        base: &[u16],
+    ) {
+        let width = self.intensity.len();
+        let (lo, hi) = match self.before {
+            Some(_) => {
+                let left = self.dxs.iter().map(|&dx| dx.max(0) as usize).max();
+                let right = self.dxs.iter().map(|&dx| (-dx).max(0) as usize).max();
+                let lo = span.start.max(left.unwrap_or(0)).min(span.end);
+                let hi = span
+                    .end
+                    .min(width.saturating_sub(right.unwrap_or(0)))
+                    .max(lo);
+                (lo, hi)
+            }
+            None => (span.end, span.end),
+        };
+        for x in (span.start..lo).chain(hi..span.end) {
+            self.edge_step::<MODE, THIRD>(x, next, sum, base);
+        }
+        if lo < hi {
+            self.interior::<MODE, THIRD>(lo..hi, next, sum, base);
+        }
+    }
+
+    /// One pixel, each path from its predecessor where that lies in the image, else afresh.
+    #[inline(always)]
+    fn edge_step<const MODE: u8, const THIRD: bool>(
+        &self,
+        x: usize,
+        next: &mut [PathRowMut<'_, T>],
+        sum: &mut [u16],
+        base: &[u16],
+    ) {
+        let (d, stride) = (self.disparities, self.disparities + 2);
+        let width = self.intensity.len();
+        let penalties = self.penalties;
+        let fresh_jump = T::from_u16(penalties.p2_by_step[0]);
+        let mut previous = [self.fresh; 3];
         let mut previous_min = [T::from_u16(0); 3];
         let mut jump = [fresh_jump; 3];
-        for k in 0..paths {
-            let before_x = x as isize - dxs[k];
-            if let Some((before_intensity, rows)) = before {
+        for (k, &dx) in self.dxs.iter().enumerate() {
+            let before_x = x as isize - dx;
+            if let Some((before_intensity, rows)) = self.before {
                 if before_x >= 0 && (before_x as usize) < width {
                     let bx = before_x as usize;
                     let row = &rows[k];
                     let at = bx - row.origin;
                     previous[k] = &row.costs[at * stride..(at + 1) * stride];
                     previous_min[k] = row.mins[at];
-                    let step = intensity[x].abs_diff(before_intensity[bx]);
+                    let step = self.intensity[x].abs_diff(before_intensity[bx]);
                     jump[k] =
                         previous_min[k].plus(T::from_u16(penalties.p2_by_step[step as usize]));
                 }
             }
         }
-        let cell = (x - span.start) * disparities..(x - span.start + 1) * disparities;
-        let costs = &costs[cell.clone()];
-        let (first, rest) = next.split_at_mut(1);
-        let (second, rest) = rest.split_at_mut(1);
-        let (n0, n1) = (&mut first[0], &mut second[0]);
-        let at0 = (x - n0.origin) * stride;
-        let at1 = (x - n1.origin) * stride;
-        let next0 = &mut n0.costs[at0..at0 + stride];
-        let next1 = &mut n1.costs[at1..at1 + stride];
+        let cell = (x - self.first) * d..(x - self.first + 1) * d;
+        let (sum, base) = cell_sums::<MODE>(sum, base, cell.clone());
+        let [n0, n1, rest @ ..] = next else {
+            unreachable!("two or three paths")
+        };
+        let (at0, at1) = (x - n0.origin, x - n1.origin);
+        let mut none: [T; 0] = [];
         let (next2, at2) = match rest.first_mut() {
-            Some(n2) => {
-                let at = (x - n2.origin) * stride;
-                (&mut n2.costs[at..at + stride], x - n2.origin)
-            }
-            None => (&mut dummy_next[..], 0),
-        };
-        macro_rules! step {
-            ($mode:expr, $third:expr, $sum:expr, $base:expr) => {
-                fused_step::<T, { $mode }, { $third }>(
-                    costs,
-                    previous,
-                    previous_min,
-                    jump,
-                    p1,
-                    next0,
-                    next1,
-                    next2,
-                    $sum,
-                    $base,
+            Some(n2) if THIRD => {
+                let at = x - n2.origin;
+                (
+                    &mut n2.costs[at * stride..(at + 1) * stride],
+                    Some((at, &mut *n2.mins)),
                 )
-            };
-        }
-        let mins = match (&mut sums, paths == 3) {
-            (Sums::Skip, true) => step!(SKIP, true, &mut [], &[]),
-            (Sums::Skip, false) => step!(SKIP, false, &mut [], &[]),
-            (Sums::Assign(sum), true) => step!(ASSIGN_MODE, true, &mut sum[cell], &[]),
-            (Sums::Assign(sum), false) => step!(ASSIGN_MODE, false, &mut sum[cell], &[]),
-            (Sums::Add(sum), true) => step!(ADD, true, &mut sum[cell], &[]),
-            (Sums::Add(sum), false) => step!(ADD, false, &mut sum[cell], &[]),
-            (Sums::AddBase(sum, base), true) => {
-                step!(ADD_BASE, true, &mut sum[cell.clone()], &base[cell])
             }
-            (Sums::AddBase(sum, base), false) => {
-                step!(ADD_BASE, false, &mut sum[cell.clone()], &base[cell])
-            }
+            _ => (&mut none[..], None),
         };
-        n0.mins[x - n0.origin] = mins[0];
-        n1.mins[x - n1.origin] = mins[1];
-        if let Some(n2) = rest.first_mut() {
-            n2.mins[at2] = mins[2];
+        let mins = fused_step::<T, MODE, THIRD>(
+            &self.costs[cell],
+            previous,
+            previous_min,
+            jump,
+            T::from_u16(penalties.p1),
+            &mut n0.costs[at0 * stride..(at0 + 1) * stride],
+            &mut n1.costs[at1 * stride..(at1 + 1) * stride],
+            next2,
+            sum,
+            base,
+        );
+        n0.mins[at0] = mins[0];
+        n1.mins[at1] = mins[1];
+        if let Some((at, mins2)) = at2 {
+            mins2[at] = mins[2];
         }
     }
+
+    /// The columns `columns`, whose predecessors all lie in the image: every path's slices
+    /// cut once, then one step per pixel.
+    #[inline(always)]
+    fn interior<const MODE: u8, const THIRD: bool>(
+        &self,
+        columns: std::ops::Range<usize>,
+        next: &mut [PathRowMut<'_, T>],
+        sum: &mut [u16],
+        base: &[u16],
+    ) {
+        let (d, stride) = (self.disparities, self.disparities + 2);
+        let count = columns.len();
+        let (before_intensity, rows) = self.before.expect("interior columns have a row before");
+        let table = self.penalties.p2_by_step;
+        let p1 = T::from_u16(self.penalties.p1);
+        // Path k's state before column `columns.start + j` at index j (the third path stands
+        // in for itself only when it runs).
+        let path = |k: usize| {
+            let k = if k < self.dxs.len() { k } else { 0 };
+            let row = &rows[k];
+            let start = (columns.start as isize - self.dxs[k]) as usize;
+            let at = start - row.origin;
+            (
+                &row.costs[at * stride..(at + count) * stride],
+                &row.mins[at..at + count],
+                &before_intensity[start..start + count],
+            )
+        };
+        let ((prev0, mins0, i0), (prev1, mins1, i1), (prev2, mins2, i2)) =
+            (path(0), path(1), path(2));
+        let intensity = &self.intensity[columns.clone()];
+        let offset = columns.start - self.first;
+        let costs = &self.costs[offset * d..(offset + count) * d];
+        let (sum, base) = cell_sums::<MODE>(sum, base, offset * d..(offset + count) * d);
+        let [n0, n1, rest @ ..] = next else {
+            unreachable!("two or three paths")
+        };
+        let cut = |n: &mut PathRowMut<'_, T>| {
+            let at = columns.start - n.origin;
+            (at * stride..(at + count) * stride, at..at + count)
+        };
+        let (c0, m0) = cut(n0);
+        let (c1, m1) = cut(n1);
+        let (next0, out0) = (&mut n0.costs[c0], &mut n0.mins[m0]);
+        let (next1, out1) = (&mut n1.costs[c1], &mut n1.mins[m1]);
+        let (mut none, mut no_mins): ([T; 0], [T; 0]) = ([], []);
+        let (next2, out2) = match rest.first_mut() {
+            Some(n2) if THIRD => {
+                let (c2, m2) = cut(n2);
+                (&mut n2.costs[c2], &mut n2.mins[m2])
+            }
+            _ => (&mut none[..], &mut no_mins[..]),
+        };
+        for j in 0..count {
+            let here = intensity[j];
+            let jump =
+                |min: T, before: u8| min.plus(T::from_u16(table[here.abs_diff(before) as usize]));
+            let previous_min = [mins0[j], mins1[j], if THIRD { mins2[j] } else { mins0[j] }];
+            let jumps = [
+                jump(previous_min[0], i0[j]),
+                jump(previous_min[1], i1[j]),
+                if THIRD {
+                    jump(previous_min[2], i2[j])
+                } else {
+                    previous_min[0]
+                },
+            ];
+            let state = j * stride..(j + 1) * stride;
+            let previous = [
+                &prev0[state.clone()],
+                &prev1[state.clone()],
+                if THIRD {
+                    &prev2[state.clone()]
+                } else {
+                    &prev0[state.clone()]
+                },
+            ];
+            let cell = j * d..(j + 1) * d;
+            let (sum, base) = cell_sums::<MODE>(sum, base, cell.clone());
+            let next2 = if THIRD {
+                &mut next2[state.clone()]
+            } else {
+                &mut next2[..0]
+            };
+            let mins = fused_step::<T, MODE, THIRD>(
+                &costs[cell],
+                previous,
+                previous_min,
+                jumps,
+                p1,
+                &mut next0[state.clone()],
+                &mut next1[state],
+                next2,
+                sum,
+                base,
+            );
+            out0[j] = mins[0];
+            out1[j] = mins[1];
+            if THIRD {
+                out2[j] = mins[2];
+            }
+        }
+    }
+}
+
+/// The sums (and stored sums) of `cell`, empty where `MODE` does not use them.
+#[inline(always)]
+fn cell_sums<'s, 'b, const MODE: u8>(
+    sum: &'s mut [u16],
+    base: &'b [u16],
+    cell: std::ops::Range<usize>,
+) -> (&'s mut [u16], &'b [u16]) {
+    let sum = if MODE == SKIP {
+        &mut sum[..0]
+    } else {
+        &mut sum[cell.clone()]
+    };
+    let base = if MODE == ADD_BASE {
+        &base[cell]
+    } else {
+        &base[..0]
+    };
+    (sum, base)
 }
 
 dispatch!(fn vertical_span_u16(
@@ -602,3 +786,175 @@ dispatch!(fn vertical_span_u8(
     sums: Sums<'_>,
     fresh: &[u8],
 ) => vertical_span_body::<u8>);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::isa::Isa;
+
+    /// A small generator, so the test needs no crate.
+    struct Lcg(u64);
+
+    impl Lcg {
+        fn below(&mut self, bound: u32) -> u32 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((self.0 >> 33) % bound as u64) as u32
+        }
+    }
+
+    /// One row of vertical paths by the recurrence written out pixel by pixel in u32, against
+    /// [`PathCost::vertical_span`] of every cost type and instruction set, over spans that touch
+    /// the image's sides and spans that do not, with and without a row before, in every mode.
+    fn check<T: PathCost>(seed: u64) {
+        let (width, disparities, max_cost, p1, p2) = (37usize, 19usize, 48u32, 6u16, 96u16);
+        let stride = disparities + 2;
+        let mut table = [0u16; 256];
+        for (step, p) in table.iter_mut().enumerate() {
+            *p = (p2 as usize * 16 / (16 + step)).max(p1 as usize) as u16;
+        }
+        let penalties = Penalties {
+            p1,
+            p2_by_step: &table,
+        };
+        let mut random = Lcg(seed);
+        let costs: Vec<u8> = (0..width * disparities)
+            .map(|_| random.below(max_cost + 1) as u8)
+            .collect();
+        let intensity: Vec<u8> = (0..width).map(|_| random.below(256) as u8).collect();
+        let before_intensity: Vec<u8> = (0..width).map(|_| random.below(256) as u8).collect();
+        let fresh = fresh_path_state::<T>(disparities);
+        for dxs in [&[-1isize, 1][..], &[-1, 0, 1][..]] {
+            let paths = dxs.len();
+            // The previous row's states, each column's minimum the true one.
+            let mut before_costs = vec![T::SENTINEL; paths * width * stride];
+            let mut before_mins = vec![T::SENTINEL; paths * width];
+            for (column, min) in before_costs.chunks_mut(stride).zip(&mut before_mins) {
+                let values: Vec<u32> = (0..disparities)
+                    .map(|_| random.below(max_cost + p2 as u32 + 1))
+                    .collect();
+                for (slot, &v) in column[1..=disparities].iter_mut().zip(&values) {
+                    *slot = T::from_u16(v as u16);
+                }
+                *min = T::from_u16(*values.iter().min().unwrap() as u16);
+            }
+            let rows: Vec<PathRow<'_, T>> = (0..paths)
+                .map(|k| PathRow {
+                    origin: 0,
+                    costs: &before_costs[k * width * stride..(k + 1) * width * stride],
+                    mins: &before_mins[k * width..(k + 1) * width],
+                })
+                .collect();
+            let base: Vec<u16> = (0..width * disparities)
+                .map(|_| random.below(2000) as u16)
+                .collect();
+            let start: Vec<u16> = (0..width * disparities)
+                .map(|_| random.below(2000) as u16)
+                .collect();
+            for has_before in [false, true] {
+                // Path k's value at (x, d) and its minimum at x, by the recurrence.
+                let expected = |k: usize, x: usize| -> (Vec<u32>, u32) {
+                    let bx = x as isize - dxs[k];
+                    let inside = has_before && bx >= 0 && (bx as usize) < width;
+                    let (previous, min, jump): (Vec<u32>, u32, u32) = if inside {
+                        let bx = bx as usize;
+                        let column = &before_costs[(k * width + bx) * stride..][..stride];
+                        let min = before_mins[k * width + bx].widen() as u32;
+                        let step = intensity[x].abs_diff(before_intensity[bx]) as usize;
+                        let previous = column.iter().map(|v| v.widen() as u32).collect();
+                        (previous, min, min + table[step] as u32)
+                    } else {
+                        let previous = fresh.iter().map(|v| v.widen() as u32).collect();
+                        (previous, 0, table[0] as u32)
+                    };
+                    let values: Vec<u32> = (0..disparities)
+                        .map(|d| {
+                            let cost = costs[x * disparities + d] as u32;
+                            let neighbour = previous[d].min(previous[d + 2]) + p1 as u32;
+                            cost + previous[d + 1].min(neighbour).min(jump) - min
+                        })
+                        .collect();
+                    let least = *values.iter().min().unwrap();
+                    (values, least)
+                };
+                for span in [0..width, 0..9, 5..20, 20..width] {
+                    for mode in 0..4 {
+                        let mut next_costs = vec![T::SENTINEL; paths * width * stride];
+                        let mut next_mins = vec![T::SENTINEL; paths * width];
+                        let cells = span.start * disparities..span.end * disparities;
+                        let mut sum = start[cells.clone()].to_vec();
+                        for isa in Isa::ALL.into_iter().filter(|isa| isa.is_available()) {
+                            sum.copy_from_slice(&start[cells.clone()]);
+                            let mut next: Vec<PathRowMut<'_, T>> = next_costs
+                                .chunks_mut(width * stride)
+                                .zip(next_mins.chunks_mut(width))
+                                .map(|(costs, mins)| PathRowMut {
+                                    origin: 0,
+                                    costs,
+                                    mins,
+                                })
+                                .collect();
+                            let sums = match mode {
+                                0 => Sums::Skip,
+                                1 => Sums::Assign(&mut sum),
+                                2 => Sums::Add(&mut sum),
+                                _ => Sums::AddBase(&mut sum, &base[cells.clone()]),
+                            };
+                            T::vertical_span(
+                                isa,
+                                &costs[cells.clone()],
+                                &intensity,
+                                has_before.then_some((&before_intensity[..], &rows[..])),
+                                dxs,
+                                span.clone(),
+                                disparities,
+                                penalties,
+                                &mut next,
+                                sums,
+                                &fresh,
+                            );
+                            drop(next);
+                            for x in span.clone() {
+                                let mut total = vec![0u32; disparities];
+                                for k in 0..paths {
+                                    let (values, least) = expected(k, x);
+                                    let at = (k * width + x) * stride;
+                                    let got: Vec<u32> = next_costs[at + 1..at + 1 + disparities]
+                                        .iter()
+                                        .map(|v| v.widen() as u32)
+                                        .collect();
+                                    let context = format!("{} {dxs:?} x {x} k {k}", isa.name());
+                                    assert_eq!(got, values, "{context}");
+                                    assert_eq!(next_mins[k * width + x].widen() as u32, least);
+                                    for (t, v) in total.iter_mut().zip(&values) {
+                                        *t += v;
+                                    }
+                                }
+                                for (d, &total) in total.iter().enumerate() {
+                                    let (i, at) =
+                                        ((x - span.start) * disparities + d, x * disparities + d);
+                                    let (s, b, t) = (start[at], base[at], total as u16);
+                                    let want = match mode {
+                                        0 => s,
+                                        1 => t,
+                                        2 => s.wrapping_add(t),
+                                        _ => s.wrapping_add(b).wrapping_add(t),
+                                    };
+                                    assert_eq!(sum[i], want, "mode {mode} x {x} d {d}");
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn vertical_paths_follow_the_recurrence_on_every_instruction_set() {
+        check::<u8>(5);
+        check::<u16>(6);
+    }
+}

@@ -61,6 +61,13 @@ pub struct Config {
     /// A pixel is kept only if its best aggregated cost beats every cost more than 1 px away by
     /// this percentage (OpenCV's `uniquenessRatio`). Default 5.
     pub uniqueness: u16,
+    /// The uniqueness, percent, on pairs the prefilter smooths (the larger of this and
+    /// `uniqueness` applies). Smoothing keeps noise from deciding the census but also blurs
+    /// depth edges, so more winners there are near-ties one or two pixels off: on Blender renders
+    /// (48 samples, 192×128) a margin of 40 kept 55 % of the pixels valid instead of 76 %, and
+    /// their mean error fell from 0.75 px to 0.59 px, with bad-2 still at 48 % where OpenCV's SGBM
+    /// has 58 %. Clean pairs are not smoothed by default and keep `uniqueness`. Default 40.
+    pub smoothed_uniqueness: u16,
     /// Largest difference, px, between the left disparity and the right image's disparity at the
     /// matched pixel; larger is marked invalid (occlusions, mismatches). `None` turns the
     /// left–right check off. Default 1.
@@ -87,6 +94,7 @@ impl Default for Config {
             p2: 96,
             p2_intensity_scale: 16,
             uniqueness: 5,
+            smoothed_uniqueness: 40,
             lr_max_diff: Some(1),
             subpixel: true,
             speckle_size: 100,
@@ -162,6 +170,13 @@ impl Config {
                 "a percentage below 100",
             );
         }
+        if self.smoothed_uniqueness >= 100 {
+            return setting(
+                "smoothed_uniqueness",
+                self.smoothed_uniqueness.to_string(),
+                "a percentage below 100",
+            );
+        }
         if !(self.speckle_max_diff.is_finite() && self.speckle_max_diff >= 0.0) {
             return setting(
                 "speckle_max_diff",
@@ -173,6 +188,15 @@ impl Config {
             return setting("median_radius", self.median_radius.to_string(), "0 to 3");
         }
         Ok(())
+    }
+
+    /// The uniqueness margin for a pair smoothed by the prefilter (`smoothed`) or not.
+    pub fn uniqueness_for(&self, smoothed: bool) -> u16 {
+        if smoothed {
+            self.uniqueness.max(self.smoothed_uniqueness)
+        } else {
+            self.uniqueness
+        }
     }
 
     /// The per-path P2 for every intensity step 0–255 (the adaptive penalty as a table, so the
@@ -193,6 +217,25 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn smoothed_pairs_get_the_stricter_uniqueness_and_it_is_checked() {
+        let config = Config::default();
+        assert_eq!(config.uniqueness_for(false), 5);
+        assert_eq!(config.uniqueness_for(true), 40);
+        // Whichever is stricter applies.
+        let strict = Config {
+            uniqueness: 60,
+            ..Config::default()
+        };
+        assert_eq!(strict.uniqueness_for(true), 60);
+        let broken = Config {
+            smoothed_uniqueness: 100,
+            ..Config::default()
+        };
+        let error = broken.validate().unwrap_err().to_string();
+        assert!(error.contains("smoothed_uniqueness"), "{error}");
+    }
 
     #[test]
     fn memory_grows_with_the_disparity_range_and_eight_paths_keep_whole_volumes() {

@@ -186,7 +186,7 @@ impl Matcher {
                 && <u8 as aggregate::PathCost>::fits(config.census.max_cost(), config.p2),
             selection: select::Selection {
                 disparities: config.max_disparity,
-                uniqueness: config.uniqueness,
+                uniqueness: config.uniqueness_for(self.last_sigma.is_some()),
                 subpixel: config.subpixel,
                 lr_max_diff: config.lr_max_diff,
             },

@@ -7,6 +7,8 @@
 //! pixels valid (bad-2 77 %, OpenCV's SGBM 67 %); smoothed by a Gaussian of σ = 2.5 px, 71 %
 //! (bad-2 32 %). On clean pairs the same smoothing costs detail: the synthetic rig's bad-2 went
 //! from 4.5 % to 6–7 %.
+//! Smoothed pairs also get a stricter uniqueness margin
+//! ([`crate::Config::smoothed_uniqueness`]), for the near-ties the blur leaves at depth edges.
 //!
 //! So [`Prefilter::Auto`] measures the pair first: the median, over the pixels that see the
 //! whole disparity range, of the smallest census distance between a left pixel and the right

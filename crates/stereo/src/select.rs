@@ -30,14 +30,12 @@ fn reciprocal(divisor: u32) -> u64 {
 #[inline(always)]
 fn ceil_div(n: u32, divisor: u32, reciprocal: u64) -> u32 {
     let (n, divisor) = (n as u64, divisor as u64);
+    // n ≤ 65 535 · 100 keeps the estimate within n / 2³² < 0.002 above n / divisor, so it is
+    // ⌊n / divisor⌋ (a step down guards it anyway) and the ceiling is at most one step up:
+    // two compares instead of loops whose exits the branch predictor missed.
     let mut quotient = (n * reciprocal) >> 32;
-    // The smallest q with q·divisor ≥ n.
-    while quotient * divisor < n {
-        quotient += 1;
-    }
-    while quotient > 0 && (quotient - 1) * divisor >= n {
-        quotient -= 1;
-    }
+    quotient += u64::from(quotient * divisor < n);
+    quotient -= u64::from(quotient > 0 && (quotient - 1) * divisor >= n);
     quotient as u32
 }
 

@@ -225,3 +225,52 @@ fn bad_inputs_are_named_errors() {
         StereoError::Setting { name: "p1", .. }
     ));
 }
+
+/// `image` with independent noise of up to ±`amplitude` gray levels per pixel.
+fn with_noise(image: &Image<u8>, amplitude: i32, seed: u64) -> Image<u8> {
+    let mut state = seed;
+    let data = image
+        .data()
+        .iter()
+        .map(|&v| {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let jitter = ((state >> 33) % (2 * amplitude as u64 + 1)) as i32 - amplitude;
+            (v as i32 + jitter).clamp(0, 255) as u8
+        })
+        .collect();
+    Image::from_vec(image.width(), image.height(), 1, data).unwrap()
+}
+
+#[test]
+fn a_smoothed_noisy_pair_keeps_fewer_but_more_accurate_pixels() {
+    let pair = textured_pair(&occluding_spec(160, 120));
+    let (left, right) = (
+        with_noise(&pair.left, 40, 1),
+        with_noise(&pair.right, 40, 2),
+    );
+    let run = |smoothed_uniqueness| {
+        let config = Config {
+            smoothed_uniqueness,
+            ..config(32)
+        };
+        let mut matcher = tcod_stereo::Matcher::new(config);
+        let disparity = matcher.match_pair(&left, &right).unwrap();
+        assert!(
+            matcher.last_prefilter_sigma().is_some(),
+            "the noise is measured"
+        );
+        score(&disparity, &pair.truth, 2.0, Some(&visible(&pair)))
+    };
+    // The plain margin (5 %) against the default stricter one on smoothed pairs (measured:
+    // 90 % valid with a mean error of 0.67 px against 70 % and 0.43 px).
+    let (plain, strict) = (run(5), run(Config::default().smoothed_uniqueness));
+    assert!(strict.density < plain.density - 0.1, "{plain:?} {strict:?}");
+    assert!(
+        strict.mean_abs_error < 0.8 * plain.mean_abs_error,
+        "{plain:?} {strict:?}"
+    );
+    // Still most of the visible pixels, most of them right.
+    assert!(strict.density > 0.6 && strict.bad < 0.4, "{strict:?}");
+}

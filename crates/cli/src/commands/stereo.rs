@@ -68,9 +68,14 @@ pub struct MatcherArgs {
     /// Penalty of a larger jump on flat intensity; lower across image edges.
     #[arg(long, default_value_t = Config::default().p2)]
     pub p2: u16,
-    /// Uniqueness margin in percent (0 turns it off).
+    /// Uniqueness margin in percent (0 turns it off): a pixel is kept only if its best cost
+    /// beats every cost more than 1 px away by this much.
     #[arg(long, default_value_t = Config::default().uniqueness)]
     pub uniqueness: u16,
+    /// Uniqueness margin on pairs the prefilter smooths (the larger of the two applies): the
+    /// blur leaves near-ties at depth edges, and the stricter margin drops them.
+    #[arg(long, default_value_t = Config::default().smoothed_uniqueness)]
+    pub smoothed_uniqueness: u16,
     /// Largest left–right disagreement in pixels before a pixel is invalid.
     #[arg(long, default_value_t = 1)]
     pub lr_max_diff: u16,
@@ -119,6 +124,7 @@ impl MatcherArgs {
             p1: self.p1,
             p2: self.p2,
             uniqueness: self.uniqueness,
+            smoothed_uniqueness: self.smoothed_uniqueness,
             lr_max_diff: (!self.no_lr_check).then_some(self.lr_max_diff),
             speckle_size: self.speckle_size,
             prefilter: self.prefilter,
