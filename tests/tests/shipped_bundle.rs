@@ -72,9 +72,10 @@ fn the_shipped_bundle_fuses_an_unseen_sequence_and_removes_most_of_its_flicker()
     eprintln!(
         "input OPW {opw_input:.4} RAE {rae_input:.4}; fused OPW {opw_fused:.4} RAE {rae_fused:.4}"
     );
-    // Measured: OPW 0.2445 → 0.1084, RAE 0.0482 → 0.0408.
+    // Measured with the manifest's fusion settings: OPW 0.2445 → 0.0922, RAE 0.0482 → 0.0411
+    // (with the release's settings 0.1084 and 0.0408).
     assert!(
-        opw_fused <= 0.6 * opw_input,
+        opw_fused <= 0.5 * opw_input,
         "the shipped bundle left OPW at {opw_fused:.4} of the input's {opw_input:.4}"
     );
     assert!(
