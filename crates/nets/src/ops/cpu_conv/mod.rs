@@ -16,6 +16,14 @@
 //! bits, and so do 1, 2 or 4 threads. Against burn's im2col + gemm (another summation order)
 //! the results agree to f32 rounding.
 //!
+//! Narrow planes waste the most: at 8×8 with one pixel of padding a tile computes 10 positions
+//! per row of 8 (42 GMAC/s there against 55–65 on large planes). Staging `k` column-shifted copies
+//! of each channel, so that rows are exactly `W` wide, was tried and measured slower everywhere
+//! (576→192 at 16×16, batch 4: 17.7 → 26 ms forward): the staged band is `k` times larger and no
+//! longer fits in L2 for the deep layers. A panel layout for the ≤ 16² levels needs a K-blocked
+//! GEMM micro-kernel instead; the plain kernel as a 1×1 convolution over an im2col panel (3456
+//! or 5184 input rows) ran at a third of the direct kernel's speed in the same minutes.
+//!
 //! [`flex`] is the seam to burn: it reads a flex tensor's storage in place and wraps the result
 //! without a copy; tensors on other backends or under autodiff are left to the callers. The
 //! training gradients are here too: [`input_grad`] (this kernel on the turned filters) and
