@@ -344,8 +344,9 @@ fn bad2(matched: &Path) -> f64 {
 /// The renders' path-tracing noise differs between the two cameras, so it decides an
 /// unsmoothed census: the matcher measures that and smooths the pairs first (tcod-stereo's
 /// `prefilter`). At this render's 8 samples the measured bad-2 was 87 % unsmoothed (OpenCV's
-/// SGBM 77 %) and 32 % smoothed; since smoothed pairs take the stricter uniqueness margin
-/// (tcod-stereo's `smoothed_uniqueness`, which trades coverage for a lower mean error), 49 %.
+/// SGBM 77 %) and 32 % smoothed; since smoothed pairs take the stricter uniqueness margin, the
+/// stiffer P1 and the edge erosion (tcod-stereo's `smoothed_*` settings, which trade coverage
+/// for a lower mean error), 54 %.
 #[test]
 fn the_matcher_smooths_the_noisy_renders_and_matches_most_of_them() {
     let Some(seq) = rendered() else { return };

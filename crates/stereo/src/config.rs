@@ -53,6 +53,14 @@ pub struct Config {
     pub paths: Paths,
     /// Penalty of a ±1 disparity step between neighbours along a path. Default 6.
     pub p1: u16,
+    /// P1 on pairs the prefilter smooths (the larger of this and `p1` applies, but never more
+    /// than `p2`).
+    /// The blur leaves the costs of neighbouring disparities nearly equal, so a stiffer ±1 step
+    /// keeps surfaces from wandering by a pixel: on Blender renders smoothed by σ = 2 px, 12
+    /// instead of 6 took the mean error from 0.56 to 0.52 px (192×128, 48 samples) and from 0.67
+    /// to 0.63 px (128×96, 16 samples) while bad-2 fell by 3–4 points; 20 and 28 did no better
+    /// once [`Config::smoothed_edge_erosion`] runs. Clean pairs keep `p1`. Default 12.
+    pub smoothed_p1: u16,
     /// Penalty of a larger jump on a flat intensity (at most 4000). Default 96.
     pub p2: u16,
     /// Intensity step (0–255) across which P2 halves: `P2' = max(P1, P2·s / (s + |ΔI|))`, so
@@ -68,6 +76,17 @@ pub struct Config {
     /// their mean error fell from 0.75 px to 0.59 px, with bad-2 still at 48 % where OpenCV's SGBM
     /// has 58 %. Clean pairs are not smoothed by default and keep `uniqueness`. Default 40.
     pub smoothed_uniqueness: u16,
+    /// Pixels invalidated, on pairs the prefilter smooths, on the raised side of each hole of the
+    /// map: along every row and then every column, where the valid pixels on the two sides of a
+    /// run of invalid ones differ by more than [`crate::refine::EROSION_MIN_STEP`] px, this many
+    /// pixels next to the hole on the side with the larger disparity become invalid. The blur
+    /// and the census window carry a nearer surface's disparity onto the background beside it
+    /// (edge fattening), and the left–right check and the speckle filter leave the hole at the
+    /// occlusion or the mismatch beyond it, so the fattened strip is the one next to the hole on
+    /// the nearer side. On the 128×96 renders (16 samples, 4 × 12 frames) 8 px took the mean
+    /// error from 0.63 to 0.52 px (OpenCV's SGBM: 0.55) for 5 points of bad-2 (49.9 → 54.9 %;
+    /// OpenCV 76 %); 4 px gave 0.55, 10 px 0.52 for a further point. 0 turns it off. Default 8.
+    pub smoothed_edge_erosion: usize,
     /// Largest difference, px, between the left disparity and the right image's disparity at the
     /// matched pixel; larger is marked invalid (occlusions, mismatches). `None` turns the
     /// left–right check off. Default 1.
@@ -91,10 +110,12 @@ impl Default for Config {
             census: Census::Seven,
             paths: Paths::Eight,
             p1: 6,
+            smoothed_p1: 12,
             p2: 96,
             p2_intensity_scale: 16,
             uniqueness: 5,
             smoothed_uniqueness: 40,
+            smoothed_edge_erosion: 8,
             lr_max_diff: Some(1),
             subpixel: true,
             speckle_size: 100,
@@ -199,15 +220,34 @@ impl Config {
         }
     }
 
-    /// The per-path P2 for every intensity step 0–255 (the adaptive penalty as a table, so the
-    /// aggregation loop does no division).
-    pub(crate) fn p2_table(&self) -> [u16; 256] {
+    /// P1 for a pair smoothed by the prefilter (`smoothed`) or not.
+    pub fn p1_for(&self, smoothed: bool) -> u16 {
+        if smoothed {
+            self.p1.max(self.smoothed_p1).min(self.p2)
+        } else {
+            self.p1
+        }
+    }
+
+    /// The pixels [`crate::refine::erode_raised_sides`] takes off a pair smoothed by the
+    /// prefilter (`smoothed`) or not (none).
+    pub fn edge_erosion_for(&self, smoothed: bool) -> usize {
+        if smoothed {
+            self.smoothed_edge_erosion
+        } else {
+            0
+        }
+    }
+
+    /// The per-path P2 for every intensity step 0–255, never below `p1` (the adaptive penalty as
+    /// a table, so the aggregation loop does no division).
+    pub(crate) fn p2_table(&self, p1: u16) -> [u16; 256] {
         let mut table = [self.p2; 256];
         if self.p2_intensity_scale > 0 {
             let scale = self.p2_intensity_scale as u32;
             for (step, p2) in table.iter_mut().enumerate() {
                 let adapted = (self.p2 as u32 * scale) / (scale + step as u32);
-                *p2 = (adapted as u16).max(self.p1);
+                *p2 = (adapted as u16).max(p1);
             }
         }
         table
@@ -235,6 +275,30 @@ mod tests {
         };
         let error = broken.validate().unwrap_err().to_string();
         assert!(error.contains("smoothed_uniqueness"), "{error}");
+    }
+
+    #[test]
+    fn smoothed_pairs_get_the_stiffer_p1_and_the_edge_erosion_and_clean_ones_do_not() {
+        let config = Config::default();
+        assert_eq!((config.p1_for(false), config.p1_for(true)), (6, 12));
+        assert_eq!(config.edge_erosion_for(false), 0);
+        assert_eq!(config.edge_erosion_for(true), 8);
+        let stiff = Config {
+            p1: 20,
+            ..Config::default()
+        };
+        assert_eq!(stiff.p1_for(true), 20);
+        // The P2 table never drops below the P1 that runs.
+        assert!(config.p2_table(12).iter().all(|&p2| p2 >= 12));
+        assert_eq!(config.p2_table(6), config.p2_table(config.p1));
+        // Never above P2, which a caller may set below the smoothed P1.
+        let low = Config {
+            p1: 4,
+            p2: 10,
+            ..Config::default()
+        };
+        assert!(low.validate().is_ok());
+        assert_eq!(low.p1_for(true), 10);
     }
 
     #[test]

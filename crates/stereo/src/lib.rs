@@ -9,7 +9,8 @@
 //! 3. `aggregate`: path costs along 4 or 8 directions with P1 and an intensity-adaptive P2
 //!    (in bytes where they fit), summed in u16;
 //! 4. `select`: winner-take-all, uniqueness, sub-pixel parabola, left–right check;
-//! 5. [`refine`]: speckle removal and a median over valid neighbours;
+//! 5. [`refine`]: speckle removal, a median over valid neighbours and, on smoothed pairs, the
+//!    erosion of the nearer side of each hole at a depth edge;
 //! 6. [`depth`]: disparity → z-depth `f·B/d`.
 //!
 //! Every step is parallel (rayon) over parts fixed by the image alone, and every cost is an
@@ -167,7 +168,9 @@ impl Matcher {
             census::census_transform_into(isa, &left, config.census, left_census);
             census::census_transform_into(isa, &right, config.census, right_census);
         }
-        let p2_by_step = config.p2_table();
+        let smoothed = self.last_sigma.is_some();
+        let p1 = config.p1_for(smoothed);
+        let p2_by_step = config.p2_table(p1);
         let inputs = pipeline::Inputs {
             isa,
             left_census,
@@ -179,14 +182,14 @@ impl Matcher {
             code_bytes: (config.census.max_cost() as usize).div_ceil(8),
             max_cost: config.census.max_cost() as u8,
             penalties: aggregate::Penalties {
-                p1: config.p1,
+                p1,
                 p2_by_step: &p2_by_step,
             },
             byte_paths: byte_paths
                 && <u8 as aggregate::PathCost>::fits(config.census.max_cost(), config.p2),
             selection: select::Selection {
                 disparities: config.max_disparity,
-                uniqueness: config.uniqueness_for(self.last_sigma.is_some()),
+                uniqueness: config.uniqueness_for(smoothed),
                 subpixel: config.subpixel,
                 lr_max_diff: config.lr_max_diff,
             },
@@ -199,7 +202,8 @@ impl Matcher {
             config.speckle_size,
             config.speckle_max_diff,
         );
-        let disparity = refine::median_filter(disparity, width, config.median_radius);
+        let mut disparity = refine::median_filter(disparity, width, config.median_radius);
+        refine::erode_raised_sides(&mut disparity, width, config.edge_erosion_for(smoothed));
         Ok(Image::from_vec(width, height, 1, disparity).expect("one value per pixel"))
     }
 }
@@ -207,7 +211,92 @@ impl Matcher {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::synthetic::{textured_pair, Foreground, PairSpec};
+    use crate::synthetic::{textured_pair, with_noise, Foreground, PairSpec};
+
+    /// Mean |error| over the valid pixels within `band` px of the rectangle's left and right
+    /// sides (in its rows), over all valid pixels, and the share of pixels left valid.
+    fn edge_and_overall_errors(
+        disparity: &Image<f32>,
+        truth: &Image<f32>,
+        front: &Foreground,
+        band: usize,
+    ) -> (f64, f64, f64) {
+        let width = truth.width();
+        let (mut edge, mut edge_count, mut all, mut count) = (0f64, 0usize, 0f64, 0usize);
+        for (i, (&d, &t)) in disparity.data().iter().zip(truth.data()).enumerate() {
+            if d <= 0.0 {
+                continue;
+            }
+            let (x, y) = (i % width, i / width);
+            let error = (d - t).abs() as f64;
+            all += error;
+            count += 1;
+            let near = |side: usize| x.abs_diff(side) <= band;
+            if y >= front.y0 && y < front.y1 && (near(front.x0) || near(front.x1)) {
+                edge += error;
+                edge_count += 1;
+            }
+        }
+        (
+            edge / edge_count.max(1) as f64,
+            all / count.max(1) as f64,
+            count as f64 / truth.data().len() as f64,
+        )
+    }
+
+    #[test]
+    fn on_a_noisy_pair_the_smoothed_settings_fatten_the_depth_edge_less() {
+        let front = Foreground {
+            x0: 60,
+            y0: 24,
+            x1: 120,
+            y1: 96,
+            disparity: 30.0,
+        };
+        let pair = textured_pair(&PairSpec {
+            width: 192,
+            height: 128,
+            background: (8.0, 14.0),
+            foreground: Some(front),
+            seed: 5,
+        });
+        let (left, right) = (
+            with_noise(&pair.left, 60, 1),
+            with_noise(&pair.right, 60, 2),
+        );
+        let mut matcher = Matcher::new(Config::default());
+        let new = matcher.match_pair(&left, &right).unwrap();
+        assert_eq!(
+            matcher.last_prefilter_sigma(),
+            Some(prefilter::NOISY_PAIR_SIGMA)
+        );
+        // The settings before: σ 2.5, P1 6, no erosion.
+        let old = match_pair(
+            &left,
+            &right,
+            &Config {
+                prefilter: Prefilter::Gaussian(2.5),
+                smoothed_p1: 0,
+                smoothed_edge_erosion: 0,
+                ..Config::default()
+            },
+        )
+        .unwrap();
+        let new = edge_and_overall_errors(&new, &pair.truth, &front, 6);
+        let old = edge_and_overall_errors(&old, &pair.truth, &front, 6);
+        // Measured: within 6 px of the rectangle's sides 0.35 px now against 0.92 before, over
+        // all valid pixels 0.43 against 0.60, with 45 % of the pixels valid against 46 %.
+        let ((new_edge, new_all, new_valid), (old_edge, old_all, old_valid)) = (new, old);
+        assert!(
+            old_edge > 0.7 && new_edge < 0.5,
+            "edge {new_edge} vs {old_edge}"
+        );
+        assert!(new_all < old_all - 0.1, "overall {new_all} vs {old_all}");
+        assert!(
+            new_valid > old_valid - 0.05,
+            "valid {new_valid} vs {old_valid}"
+        );
+    }
 
     #[test]
     fn path_costs_in_bytes_give_the_bits_of_u16() {

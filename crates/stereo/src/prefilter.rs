@@ -8,7 +8,10 @@
 //! (bad-2 32 %). On clean pairs the same smoothing costs detail: the synthetic rig's bad-2 went
 //! from 4.5 % to 6–7 %.
 //! Smoothed pairs also get a stricter uniqueness margin
-//! ([`crate::Config::smoothed_uniqueness`]), for the near-ties the blur leaves at depth edges.
+//! ([`crate::Config::smoothed_uniqueness`]), for the near-ties the blur leaves at depth edges, a
+//! stiffer P1 ([`crate::Config::smoothed_p1`]) and the erosion of the strip a nearer surface's
+//! disparity is carried onto ([`crate::Config::smoothed_edge_erosion`]); with those the σ is now
+//! 2 px, which fattens depth edges less ([`NOISY_PAIR_SIGMA`] has the figures).
 //!
 //! So [`Prefilter::Auto`] measures the pair first: the median, over the pixels that see the
 //! whole disparity range, of the smallest census distance between a left pixel and the right
@@ -37,8 +40,13 @@ pub enum Prefilter {
 /// counts as noisy: between the 2–4 % of clean pairs and the 17–19 % of noisy renders.
 pub const NOISY_MATCH_DISTANCE: f32 = 0.10;
 
-/// The σ, px, a noisy pair is smoothed by.
-pub const NOISY_PAIR_SIGMA: f32 = 2.5;
+/// The σ, px, a noisy pair is smoothed by. 2.5 kept more pixels valid, but with the stiffer P1
+/// and the edge erosion of smoothed pairs ([`crate::Config::smoothed_p1`],
+/// [`crate::Config::smoothed_edge_erosion`]) 2 px fattens depth edges less: on the 128×96
+/// Blender renders (16 samples) mean error 0.524 px against 0.547 at 2.5 (OpenCV's SGBM 0.546),
+/// bad-2 54.9 % against 51.8 %; on the 192×128 ones (48 samples) 0.444 px against 0.463, bad-2
+/// 52.7 % against 49.7 % (OpenCV 0.632 px, 58.4 %). 1.75 px lost more pixels for no better error.
+pub const NOISY_PAIR_SIGMA: f32 = 2.0;
 
 /// The largest σ a [`Prefilter::Gaussian`] may have.
 pub const MAX_SIGMA: f32 = 8.0;

@@ -124,6 +124,60 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
     }
 }
 
+/// The smallest difference, px, between the two sides of a hole that [`erode_raised_sides`]
+/// takes for a depth edge: the speckle filter joins neighbours within 1 px
+/// ([`crate::Config::speckle_max_diff`]), so a larger step is a separate surface.
+pub const EROSION_MIN_STEP: f32 = 1.0;
+
+/// Invalidates `depth` pixels on the raised side of each hole at a depth edge: along every row,
+/// then along every column of the rows' result, wherever the valid pixels just before and just
+/// after a run of invalid ones differ by more than [`EROSION_MIN_STEP`], the `depth` pixels
+/// next to the run on the side with the larger disparity (or as many as that side has) become
+/// invalid. Runs that touch the border have only one side and are left alone. Why, and the
+/// measurement that set the default depth: [`crate::Config::smoothed_edge_erosion`].
+pub fn erode_raised_sides(disparity: &mut [f32], width: usize, depth: usize) {
+    if depth == 0 || width == 0 {
+        return;
+    }
+    let height = disparity.len() / width;
+    let mut source = vec![0f32; width.max(height)];
+    for row in disparity.chunks_exact_mut(width) {
+        source[..width].copy_from_slice(row);
+        erode_line(&source[..width], depth, |i| row[i] = 0.0);
+    }
+    for x in 0..width {
+        for (y, value) in source[..height].iter_mut().enumerate() {
+            *value = disparity[y * width + x];
+        }
+        erode_line(&source[..height], depth, |y| disparity[y * width + x] = 0.0);
+    }
+}
+
+/// [`erode_raised_sides`] along one line: `invalidate(i)` for each index of `line` it takes.
+fn erode_line(line: &[f32], depth: usize, mut invalidate: impl FnMut(usize)) {
+    let valid = |value: f32| value > 0.0;
+    let mut i = 0;
+    while i < line.len() {
+        if valid(line[i]) {
+            i += 1;
+            continue;
+        }
+        let start = i;
+        while i < line.len() && !valid(line[i]) {
+            i += 1;
+        }
+        if start == 0 || i == line.len() {
+            continue;
+        }
+        let (before, after) = (line[start - 1], line[i]);
+        if after > before + EROSION_MIN_STEP {
+            (i..(i + depth).min(line.len())).for_each(&mut invalidate);
+        } else if before > after + EROSION_MIN_STEP {
+            (start.saturating_sub(depth)..start).for_each(&mut invalidate);
+        }
+    }
+}
+
 /// The median of each valid pixel's valid neighbours within `radius` (itself included);
 /// invalid pixels stay invalid. Of an even count, the upper middle value.
 pub fn median_filter(disparity: &[f32], width: usize, radius: usize) -> Vec<f32> {
@@ -203,6 +257,38 @@ fn median_of_nine(v: [u32; 9]) -> u32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn erosion_takes_the_raised_side_of_a_hole_at_a_depth_edge_only() {
+        // One row: background 10, a hole, a nearer surface 20 (raised side right), then a hole
+        // and 19.5 (a step within 1 px: not an edge), then the border.
+        let mut row = vec![10.0; 6];
+        row.extend([0.0; 3]);
+        row.extend([20.0; 8]);
+        row.extend([0.0; 2]);
+        row.extend([19.5; 5]);
+        let mut map = row.clone();
+        erode_raised_sides(&mut map, row.len(), 3);
+        let mut expected = row.clone();
+        expected[9..12].fill(0.0);
+        assert_eq!(map, expected);
+        // Mirrored, the raised side is on the left of the hole.
+        let mut mirrored: Vec<f32> = row.iter().rev().copied().collect();
+        erode_raised_sides(&mut mirrored, row.len(), 3);
+        let expected: Vec<f32> = expected.iter().rev().copied().collect();
+        assert_eq!(mirrored, expected);
+        // Along columns the same, and depth 0 leaves the map alone.
+        let mut column = row.clone();
+        erode_raised_sides(&mut column, 1, 3);
+        assert_eq!(column, map);
+        let mut untouched = row.clone();
+        erode_raised_sides(&mut untouched, row.len(), 0);
+        assert_eq!(untouched, row);
+        // A hole at the border has one side only.
+        let mut border = vec![0.0, 0.0, 20.0, 20.0, 20.0];
+        erode_raised_sides(&mut border, 5, 2);
+        assert_eq!(border, vec![0.0, 0.0, 20.0, 20.0, 20.0]);
+    }
 
     #[test]
     fn the_network_finds_the_median_of_every_order() {

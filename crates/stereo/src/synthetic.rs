@@ -150,3 +150,22 @@ pub fn textured_pair(spec: &PairSpec) -> SyntheticPair {
         occluded,
     }
 }
+
+/// `image` with independent, uniformly distributed noise of up to ±`amplitude` gray levels per
+/// pixel (a seeded LCG, so a test's noisy pair is the same on every machine): the two views of
+/// a path-traced render differ like this.
+pub fn with_noise(image: &GrayImage, amplitude: i32, seed: u64) -> GrayImage {
+    let mut state = seed;
+    let data = image
+        .data()
+        .iter()
+        .map(|&value| {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let jitter = ((state >> 33) % (2 * amplitude as u64 + 1)) as i32 - amplitude;
+            (value as i32 + jitter).clamp(0, 255) as u8
+        })
+        .collect();
+    Image::from_vec(image.width(), image.height(), 1, data).expect("one value per pixel")
+}

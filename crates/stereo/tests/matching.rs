@@ -3,7 +3,7 @@
 //! panics on odd inputs).
 
 use tcod_geometry::Image;
-use tcod_stereo::synthetic::{textured_pair, Foreground, PairSpec};
+use tcod_stereo::synthetic::{textured_pair, with_noise, Foreground, PairSpec};
 use tcod_stereo::{match_pair, match_pair_with, score, Config, Isa, Paths, StereoError};
 
 fn occluding_spec(width: usize, height: usize) -> PairSpec {
@@ -224,23 +224,6 @@ fn bad_inputs_are_named_errors() {
         match_pair(&pair.left, &pair.right, &bad_p1).unwrap_err(),
         StereoError::Setting { name: "p1", .. }
     ));
-}
-
-/// `image` with independent noise of up to ±`amplitude` gray levels per pixel.
-fn with_noise(image: &Image<u8>, amplitude: i32, seed: u64) -> Image<u8> {
-    let mut state = seed;
-    let data = image
-        .data()
-        .iter()
-        .map(|&v| {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            let jitter = ((state >> 33) % (2 * amplitude as u64 + 1)) as i32 - amplitude;
-            (v as i32 + jitter).clamp(0, 255) as u8
-        })
-        .collect();
-    Image::from_vec(image.width(), image.height(), 1, data).unwrap()
 }
 
 #[test]

@@ -76,6 +76,15 @@ pub struct MatcherArgs {
     /// blur leaves near-ties at depth edges, and the stricter margin drops them.
     #[arg(long, default_value_t = Config::default().smoothed_uniqueness)]
     pub smoothed_uniqueness: u16,
+    /// P1 on pairs the prefilter smooths (the larger of this and --p1, at most --p2): the blur
+    /// leaves neighbouring disparities' costs nearly equal, and a stiffer step keeps surfaces
+    /// from wandering by a pixel.
+    #[arg(long, default_value_t = Config::default().smoothed_p1)]
+    pub smoothed_p1: u16,
+    /// Pixels invalidated on smoothed pairs beside each hole at a depth edge, on the nearer
+    /// surface's side, where the blur carries its disparity onto the background (0: off).
+    #[arg(long, default_value_t = Config::default().smoothed_edge_erosion)]
+    pub smoothed_edge_erosion: usize,
     /// Largest left–right disagreement in pixels before a pixel is invalid.
     #[arg(long, default_value_t = 1)]
     pub lr_max_diff: u16,
@@ -85,7 +94,7 @@ pub struct MatcherArgs {
     /// Regions smaller than this many pixels are invalidated (0: off).
     #[arg(long, default_value_t = Config::default().speckle_size)]
     pub speckle_size: usize,
-    /// Smoothing before the census: `auto` (a Gaussian of σ 2.5 px where the pair's noise
+    /// Smoothing before the census: `auto` (a Gaussian of σ 2 px where the pair's noise
     /// would decide the census, e.g. path-traced renders; measured per pair), `off`, or a σ in
     /// pixels (above 0, at most 8).
     #[arg(long, default_value = "auto", value_parser = parse_prefilter)]
@@ -125,6 +134,8 @@ impl MatcherArgs {
             p2: self.p2,
             uniqueness: self.uniqueness,
             smoothed_uniqueness: self.smoothed_uniqueness,
+            smoothed_p1: self.smoothed_p1,
+            smoothed_edge_erosion: self.smoothed_edge_erosion,
             lr_max_diff: (!self.no_lr_check).then_some(self.lr_max_diff),
             speckle_size: self.speckle_size,
             prefilter: self.prefilter,
