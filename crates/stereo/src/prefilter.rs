@@ -119,38 +119,67 @@ pub fn gaussian_blur(image: &GrayImage, sigma: f32) -> GrayImage {
         let total: f32 = raw.iter().sum();
         raw.iter().map(|w| w / total).collect()
     };
-    let clamp = |i: isize, len: usize| i.clamp(0, len as isize - 1) as usize;
     let pixels = image.data();
     let mut across = vec![0f32; width * height];
     across
         .par_chunks_mut(width)
         .zip(pixels.par_chunks(width))
-        .for_each(|(out, row)| {
-            for (x, value) in out.iter_mut().enumerate() {
-                *value = weights
-                    .iter()
-                    .enumerate()
-                    .map(|(i, w)| {
-                        w * row[clamp(x as isize + i as isize - radius as isize, width)] as f32
-                    })
-                    .sum();
-            }
+        .for_each_init(Vec::new, |padded, (out, row)| {
+            blur_row(row, &weights, padded, out)
         });
     let mut out = vec![0u8; width * height];
-    out.par_chunks_mut(width).enumerate().for_each(|(y, row)| {
-        for (x, value) in row.iter_mut().enumerate() {
-            let sum: f32 = weights
-                .iter()
-                .enumerate()
-                .map(|(i, w)| {
-                    let source = clamp(y as isize + i as isize - radius as isize, height);
-                    w * across[source * width + x]
-                })
-                .sum();
-            *value = sum.round().clamp(0.0, 255.0) as u8;
-        }
-    });
+    out.par_chunks_mut(width)
+        .enumerate()
+        .for_each_init(Vec::new, |sums, (y, row)| {
+            blur_column_into(&across, [width, height], y, &weights, sums, row)
+        });
     Image::from_vec(width, height, 1, out).expect("one value per pixel")
+}
+
+/// One row of the horizontal pass: `out[x] = Σᵢ wᵢ·row[clamp(x + i − r)]`, the edge pixel
+/// repeated. Tap by tap over the whole row, so the loop vectorises; each sum still adds its
+/// products in tap order. Plain functions, not closures inside the parallel iterators: the
+/// closure form measured 12–15 ms of a noisy 640×480 pair's 48–51 ms.
+fn blur_row(row: &[u8], weights: &[f32], padded: &mut Vec<f32>, out: &mut [f32]) {
+    let radius = weights.len() / 2;
+    let (first, last) = (row[0] as f32, row[row.len() - 1] as f32);
+    padded.clear();
+    padded.extend(std::iter::repeat_n(first, radius));
+    padded.extend(row.iter().map(|&value| value as f32));
+    padded.extend(std::iter::repeat_n(last, radius));
+    out.fill(0.0);
+    for (tap, &weight) in weights.iter().enumerate() {
+        for (sum, &value) in out.iter_mut().zip(&padded[tap..]) {
+            *sum += weight * value;
+        }
+    }
+}
+
+/// Row `y` of the vertical pass over `across` (`[height][width]`), rounded to bytes: the same
+/// tap-by-tap order as [`blur_row`], the edge row repeated.
+fn blur_column_into(
+    across: &[f32],
+    [width, height]: [usize; 2],
+    y: usize,
+    weights: &[f32],
+    sums: &mut Vec<f32>,
+    out: &mut [u8],
+) {
+    let radius = weights.len() / 2;
+    sums.clear();
+    sums.resize(width, 0.0);
+    for (tap, &weight) in weights.iter().enumerate() {
+        let source = (y + tap).saturating_sub(radius).min(height - 1);
+        for (sum, &value) in sums
+            .iter_mut()
+            .zip(&across[source * width..(source + 1) * width])
+        {
+            *sum += weight * value;
+        }
+    }
+    for (value, &sum) in out.iter_mut().zip(sums.iter()) {
+        *value = sum.round().clamp(0.0, 255.0) as u8;
+    }
 }
 
 #[cfg(test)]
@@ -230,5 +259,52 @@ mod tests {
         assert_eq!(at(9, 10), at(11, 10));
         assert_eq!(at(10, 9), at(10, 11));
         assert_eq!(at(10, 10), 41, "255 / (2π σ²) rounded");
+    }
+
+    #[test]
+    fn the_blur_is_bit_for_bit_its_definition_on_odd_sizes() {
+        // The definition, pixel by pixel: the edge repeated, each sum in tap order.
+        fn direct(image: &GrayImage, sigma: f32) -> Vec<u8> {
+            let (width, height) = image.size();
+            let radius = (3.0 * sigma).ceil().max(1.0) as isize;
+            let raw: Vec<f32> = (-radius..=radius)
+                .map(|o| (-(o * o) as f32 / (2.0 * sigma * sigma)).exp())
+                .collect();
+            let total: f32 = raw.iter().sum();
+            let weights: Vec<f32> = raw.iter().map(|w| w / total).collect();
+            let at = |i: isize, len: usize| i.clamp(0, len as isize - 1) as usize;
+            let pixel = |x: usize, y: usize| image.data()[y * width + x] as f32;
+            let across: Vec<f32> = (0..width * height)
+                .map(|i| {
+                    let (x, y) = ((i % width) as isize, i / width);
+                    let mut sum = 0.0f32;
+                    for (t, w) in weights.iter().enumerate() {
+                        sum += w * pixel(at(x + t as isize - radius, width), y);
+                    }
+                    sum
+                })
+                .collect();
+            (0..width * height)
+                .map(|i| {
+                    let (x, y) = (i % width, (i / width) as isize);
+                    let mut sum = 0.0f32;
+                    for (t, w) in weights.iter().enumerate() {
+                        sum += w * across[at(y + t as isize - radius, height) * width + x];
+                    }
+                    sum.round().clamp(0.0, 255.0) as u8
+                })
+                .collect()
+        }
+        let (left, _) = pair(37, 23, 3, 30);
+        for sigma in [0.5, 2.0, 2.5] {
+            assert_eq!(
+                gaussian_blur(&left, sigma).data(),
+                direct(&left, sigma),
+                "σ {sigma}"
+            );
+        }
+        // Narrower than the kernel: every tap beyond the image is the edge pixel.
+        let (tiny, _) = pair(3, 2, 0, 10);
+        assert_eq!(gaussian_blur(&tiny, 2.0).data(), direct(&tiny, 2.0));
     }
 }
