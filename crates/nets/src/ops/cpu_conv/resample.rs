@@ -398,4 +398,44 @@ mod tests {
         // Windows: rows 0–1 × columns 0–1, 0–1 × 1–2, 1–2 × 0–1, 1–2 × 1–2.
         assert_eq!(winners, vec![0, 1, 3, 4]);
     }
+    #[test]
+    fn the_indexed_pool_matches_its_definition_on_every_small_size_with_ties() {
+        // Values from a few levels, so that most windows hold equal maxima.
+        let mut state = 7u32;
+        let mut next = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 29) as f32
+        };
+        for height in 1..=9 {
+            for width in 1..=9 {
+                let input: Vec<f32> = (0..2 * height * width).map(|_| next()).collect();
+                let (values, winners) = max_pool3_stride2_indexed(&input, 2, height, width);
+                let (oh, ow) = (pool_size(height), pool_size(width));
+                for plane in 0..2 {
+                    let base = plane * height * width;
+                    for oy in 0..oh {
+                        for ox in 0..ow {
+                            // The first of the window's maxima in row-major order.
+                            let mut best: Option<usize> = None;
+                            for y in (2 * oy).saturating_sub(1)..(2 * oy + 2).min(height) {
+                                for x in (2 * ox).saturating_sub(1)..(2 * ox + 2).min(width) {
+                                    let at = y * width + x;
+                                    if best.is_none_or(|b| input[base + at] > input[base + b]) {
+                                        best = Some(at);
+                                    }
+                                }
+                            }
+                            let best = best.unwrap();
+                            let out = plane * oh * ow + oy * ow + ox;
+                            assert_eq!(
+                                winners[out] as usize, best,
+                                "{height}x{width} ({oy}, {ox})"
+                            );
+                            assert_eq!(values[out], input[base + best]);
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
