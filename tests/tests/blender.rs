@@ -315,14 +315,13 @@ fn the_same_seed_gives_the_same_scene_description() {
     );
 }
 
-/// The trained f32 tensors of a safetensors file, by name: batch norm's running statistics,
-/// which every training forward pass moves whatever the learning rate, are left out.
 /// bad-2 of a matched sequence against its ground truth: the share of pixels with ground truth
-/// whose disparity (focal·baseline/z) is missing or more than 2 px off.
-fn bad2(matched: &Path) -> f64 {
+/// whose disparity (focal·baseline/z) is missing or more than 2 px off, and the mean |error| in
+/// pixels over the pixels the matcher kept.
+fn bad2_and_error(matched: &Path) -> (f64, f64) {
     let seq = Sequence::open(matched).unwrap();
     let scale = seq.intrinsics().fx * BASELINE;
-    let (mut bad, mut total) = (0usize, 0usize);
+    let (mut bad, mut total, mut kept, mut error) = (0usize, 0usize, 0usize, 0f64);
     for i in 0..seq.frame_count() {
         let estimate = seq.read_depth(i).unwrap();
         let truth = seq
@@ -334,11 +333,17 @@ fn bad2(matched: &Path) -> f64 {
                 continue;
             }
             total += 1;
-            let off = !is_valid_depth(z) || (scale / z as f64 - scale / t as f64).abs() > 2.0;
-            bad += usize::from(off);
+            if !is_valid_depth(z) {
+                bad += 1;
+                continue;
+            }
+            let off = (scale / z as f64 - scale / t as f64).abs();
+            bad += usize::from(off > 2.0);
+            kept += 1;
+            error += off;
         }
     }
-    bad as f64 / total.max(1) as f64
+    (bad as f64 / total.max(1) as f64, error / kept.max(1) as f64)
 }
 
 /// The renders' path-tracing noise differs between the two cameras, so it decides an
@@ -346,12 +351,12 @@ fn bad2(matched: &Path) -> f64 {
 /// `prefilter`). At this render's 8 samples the measured bad-2 was 87 % unsmoothed (OpenCV's
 /// SGBM 77 %) and 32 % smoothed; since smoothed pairs take the stricter uniqueness margin, the
 /// stiffer P1 and the edge erosion (tcod-stereo's `smoothed_*` settings, which trade coverage
-/// for a lower mean error), 54 %.
+/// for a lower mean error), 54 % at a mean error of 0.51 px over the pixels kept.
 #[test]
 fn the_matcher_smooths_the_noisy_renders_and_matches_most_of_them() {
     let Some(seq) = rendered() else { return };
     let dir = tempfile::tempdir().unwrap();
-    let run = |name: &str, prefilter: &str| -> (f64, String) {
+    let run = |name: &str, prefilter: &str| -> ((f64, f64), String) {
         let out = dir.path().join(name);
         let (left, right) = (seq.join("left"), seq.join("right"));
         let output = tcod(&[
@@ -371,19 +376,26 @@ fn the_matcher_smooths_the_noisy_renders_and_matches_most_of_them() {
             "tcod stereo --prefilter {prefilter}: {}",
             String::from_utf8_lossy(&output.stderr)
         );
-        (bad2(&out), stdout)
+        (bad2_and_error(&out), stdout)
     };
-    let (smoothed, summary) = run("auto", "auto");
-    let (unsmoothed, _) = run("off", "off");
-    eprintln!("bad-2: {smoothed:.3} measured and smoothed, {unsmoothed:.3} unsmoothed");
+    let ((smoothed, smoothed_error), summary) = run("auto", "auto");
+    let ((unsmoothed, unsmoothed_error), _) = run("off", "off");
+    eprintln!(
+        "bad-2 / mean error: {smoothed:.3} / {smoothed_error:.3} px measured and smoothed, \
+         {unsmoothed:.3} / {unsmoothed_error:.3} px unsmoothed"
+    );
     assert!(
         summary.contains("4 of 4 pairs smoothed before the census"),
         "{summary}"
     );
     assert!(smoothed < 0.6, "bad-2 {smoothed}");
     assert!(smoothed < unsmoothed - 0.3, "{smoothed} vs {unsmoothed}");
+    // The stricter settings of smoothed pairs keep fewer pixels for a lower error on those kept.
+    assert!(smoothed_error < 0.6, "mean error {smoothed_error} px");
 }
 
+/// The trained f32 tensors of a safetensors file, by name: batch norm's running statistics,
+/// which every training forward pass moves whatever the learning rate, are left out.
 fn safetensors(path: &Path) -> Vec<(String, Vec<f32>)> {
     let bytes = std::fs::read(path).unwrap();
     let header_len = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
